@@ -1,0 +1,3 @@
+"""mrta: one decentralized RL policy for multi-robot task allocation and navigation."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,21 @@
+"""Simulation: scenario spec, batched world, lidar, rewards and the TorchRL environment."""
+
+from mrta.envs.env import ACTION_BINS, ACTION_KEYS, MultiRobotEnv, action_to_unit, make_env
+from mrta.envs.rewards import REWARD_TERMS, RewardInputs, register_reward_term
+from mrta.envs.scenario import ScenarioError, ScenarioSpec, load_scenario
+from mrta.envs.sim import SpawnError
+
+__all__ = [
+    "ACTION_BINS",
+    "ACTION_KEYS",
+    "REWARD_TERMS",
+    "MultiRobotEnv",
+    "RewardInputs",
+    "ScenarioError",
+    "ScenarioSpec",
+    "SpawnError",
+    "action_to_unit",
+    "load_scenario",
+    "make_env",
+    "register_reward_term",
+]

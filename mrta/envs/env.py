@@ -1,0 +1,259 @@
+"""``MultiRobotEnv``: the batched world as a TorchRL ``EnvBase`` with multi-agent keys.
+
+Batch size ``[B]``, agent dimension ``R`` (the robot slots). Per-agent entries live under
+``"agents"``; ``done``/``terminated``/``truncated`` exist at the root (the episode) and per agent
+(a robot that parked on a goal is done while the others drive on). Because the root carries
+``done`` and ``terminated``, TorchRL resets an environment only when its episode is over.
+
+Actions are two categorical indices per robot, ``("agents", "action", "linear")`` and
+``("agents", "action", "angular")``, each in ``[0, bins)`` and mapped linearly to ``[-1, 1]``
+and then to the robot's speed limits.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from mrta.envs.observation import Observer
+from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
+from mrta.envs.scenario import ScenarioSpec, load_scenario
+from mrta.envs.sim import World
+
+ACTION_BINS = 17
+ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))
+
+
+def action_to_unit(index: torch.Tensor, bins: int = ACTION_BINS) -> torch.Tensor:
+    """Category ``0..bins-1`` to ``[-1, 1]`` (the paper's discretisation; the middle bin is 0)."""
+    return index.to(torch.float32) * (2.0 / (bins - 1)) - 1.0
+
+
+class MultiRobotEnv(EnvBase):
+    """Multi-robot task allocation and navigation, ``B`` arenas stepped together.
+
+    Args:
+        spec: the scenario (see ``mrta.envs.scenario``); it fixes the slots and shapes.
+        num_envs: batch size ``B``.
+        device: where every state tensor lives.
+    """
+
+    batch_locked = True
+
+    def __init__(self, spec: ScenarioSpec, *, num_envs: int = 1, device: torch.device | str = "cpu") -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        super().__init__(batch_size=torch.Size([num_envs]), device=device)
+        self.spec = spec
+        self.world = World(spec, num_envs, self.device)
+        self.observer = Observer(spec, num_envs, self.device)
+        self.rewards = RewardFunction(spec.reward, num_envs, self.device)
+        self.R, self.G = spec.robots.slots, spec.goals.slots
+        self._lin_scale = spec.robots.max_linear_speed
+        self._ang_scale = spec.robots.max_angular_speed
+        self._make_specs()
+        self._check_spawnable()
+
+    # -- specs ---------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        B, R, G, H, L = self.batch_size[0], self.R, self.G, self.spec.observation.history, self.spec.lidar_bins
+        dev = self.device
+        f = lambda *s: Unbounded(shape=(B, R, *s), device=dev)  # noqa: E731
+        flag = lambda *s: Categorical(2, shape=(B, *s), dtype=torch.bool, device=dev)  # noqa: E731
+        obs = {
+            "goals": f(H, 4, G),
+            "others": f(H, R - 1, 4, G),
+            "lidar": f(H, 2, L),
+            "time": f(1),
+            "goal_mask": flag(R, G),
+            "other_mask": flag(R, R - 1),
+        }
+        if self.spec.observation.claimed_flags:
+            obs["goal_claimed"] = f(G)
+        terms = {name: f(1) for name in [*self.rewards.names, *EVENT_TERMS]}
+        agents = Composite(
+            observation=Composite(obs, shape=(B, R), device=dev),
+            active=flag(R, 1),
+            collision=flag(R, 1),
+            reached_goal=flag(R, 1),
+            claimed_goal=Unbounded(shape=(B, R, 1), dtype=torch.int64, device=dev),
+            reward_terms=Composite(terms, shape=(B, R), device=dev),
+            shape=(B, R),
+            device=dev,
+        )
+        self.observation_spec = Composite(
+            agents=agents,
+            success=flag(1),
+            stage_id=Unbounded(shape=(B, 1), dtype=torch.int64, device=dev),
+            shape=(B,),
+            device=dev,
+        )
+        act = Categorical(ACTION_BINS, shape=(B, R), dtype=torch.int64, device=dev)
+        self.action_spec = Composite(
+            agents=Composite(action=Composite(linear=act, angular=act.clone(), shape=(B, R)), shape=(B, R)),
+            shape=(B,),
+            device=dev,
+        )
+        self.reward_spec = Composite(agents=Composite(reward=f(1), shape=(B, R)), shape=(B,), device=dev)
+        done = {k: flag(1) for k in ("done", "terminated", "truncated")}
+        agent_done = {k: flag(R, 1) for k in ("done", "terminated", "truncated")}
+        self.done_spec = Composite(**done, agents=Composite(agent_done, shape=(B, R)), shape=(B,), device=dev)
+
+    def _check_spawnable(self) -> None:
+        """Spawn once now, so an arena too crowded for the scenario fails at construction."""
+        self.world.reset(torch.ones(self.batch_size, dtype=torch.bool, device=self.device))
+        self.world.has_layout.zero_()
+
+    # -- the stage interface used by the curriculum -------------------------------------------
+    def set_stage(self, stage: ScenarioSpec | dict[str, Any], stage_id: int = 0) -> None:
+        """Scenario parameters (a spec, or overrides of this env's spec) for every arena's next reset.
+
+        Slots, lidar, observation layout and reward-term parameters are fixed for the run; the
+        rest (active robots and goals, obstacle counts, sizes and speeds, arena size, T_max,
+        collision rule, reward weights) may change. ``stage_id`` is reported in every step.
+        """
+        spec = stage if isinstance(stage, ScenarioSpec) else load_scenario(self.spec, **stage)
+        self.world.set_stage(spec, stage_id)
+        self.rewards.set_pending(spec.reward)
+
+    @property
+    def stage(self) -> int:
+        """The id of the stage the next reset will use."""
+        return self.world.pending_id
+
+    @property
+    def stage_spec(self) -> ScenarioSpec:
+        return self.world.pending
+
+    # -- EnvBase -------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self.world.generator.manual_seed(int(seed))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        w = self.world
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").view(-1).to(self.device)
+        else:
+            mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
+        w.reset(mask)
+        idx = mask.nonzero().squeeze(-1)
+        if idx.numel():
+            self.rewards.reset(idx)
+            dist, bearing = self.observer.polar(w.robot_pos[idx], w.robot_yaw[idx], w.goal_pos[idx])
+            valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
+            lidar = self._sense(w.lidar(idx), w.robot_active[idx])
+            self.observer.reset(idx, dist, bearing, lidar, valid)
+        false = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
+        agent_done = ~w.robot_active.unsqueeze(-1)
+        out = self._observation()
+        out.update({"done": false, "terminated": false, "truncated": false.clone()})
+        out["agents"].update({"done": agent_done, "terminated": agent_done.clone(), "truncated": torch.zeros_like(agent_done)})
+        out["agents", "collision"] = torch.zeros_like(agent_done)
+        out["agents", "reached_goal"] = torch.zeros_like(agent_done)
+        out["agents", "reward_terms"] = {n: torch.zeros(*self.batch_size, self.R, 1, device=self.device) for n in self._term_names}
+        return out
+
+    @property
+    def _term_names(self) -> list[str]:
+        return [*self.rewards.names, *EVENT_TERMS]
+
+    def _sense(self, ranges: torch.Tensor, robot_active: torch.Tensor) -> torch.Tensor:
+        lid = self.spec.lidar
+        if lid.noise_std > 0:
+            ranges = ranges + lid.noise_std * torch.randn(ranges.shape, generator=self.world.generator, device=self.device)
+        ranges = ranges.clamp(lid.range_min, lid.range_max)
+        return torch.where(robot_active.unsqueeze(-1), ranges, 0.0)
+
+    def _check_action(self, index: torch.Tensor, key: str) -> torch.Tensor:
+        if index.dtype.is_floating_point or index.dtype == torch.bool:
+            raise ValueError(f"('agents', 'action', '{key}') must hold integer bin indices, got dtype {index.dtype}")
+        expected = (*self.batch_size, self.R)
+        if tuple(index.shape) != expected:
+            raise ValueError(f"('agents', 'action', '{key}') must have shape {list(expected)}, got {list(index.shape)}")
+        lo, hi = int(index.min()), int(index.max())
+        if lo < 0 or hi >= ACTION_BINS:
+            raise ValueError(f"('agents', 'action', '{key}') must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
+        return action_to_unit(index)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        w = self.world
+        v = self._check_action(tensordict.get(ACTION_KEYS[0]), "linear") * self._lin_scale
+        om = self._check_action(tensordict.get(ACTION_KEYS[1]), "angular") * self._ang_scale
+        ev = w.step(v, om)
+        dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
+        valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
+        lidar = self._sense(w.lidar(), w.robot_active)
+        prev_dist = self.observer.dist
+        self.observer.step(dist, bearing, lidar, valid)
+
+        claimable = w.goal_active & (w.goal_owner < 0)
+        masked = torch.where(claimable.unsqueeze(1), dist, torch.inf)
+        inputs = RewardInputs(
+            dist=dist, bearing=bearing, dist0=self.observer.dist0, prev_dist=prev_dist,
+            target=masked.argmin(-1), has_target=claimable.any(-1, keepdim=True).expand(-1, self.R),
+            lidar_min=lidar.amin(-1), robot_active=w.robot_active, time=w.time, t_max=w.t_max,
+            control_period=self.spec.episode.control_period,
+        )
+        reward, parts = self.rewards(inputs, ev.acting, ev.collided, ev.claimed, ev.occupied)
+
+        term = ev.terminated.unsqueeze(-1)
+        trunc = ev.truncated.unsqueeze(-1)
+        a_term = (w.robot_done | ~w.robot_active).unsqueeze(-1) | term.unsqueeze(1)
+        a_trunc = trunc.unsqueeze(1) & ~a_term
+        out = self._observation()
+        out.update({"done": term | trunc, "terminated": term, "truncated": trunc})
+        out["agents"].update({
+            "reward": reward.unsqueeze(-1),
+            "done": a_term | a_trunc, "terminated": a_term, "truncated": a_trunc,
+            "collision": ev.collided.unsqueeze(-1),
+            "reached_goal": ev.claimed.unsqueeze(-1),
+        })
+        out["agents", "reward_terms"] = {k: v.unsqueeze(-1) for k, v in parts.items()}
+        return out
+
+    def _observation(self) -> TensorDict:
+        """Observation entries of every arena, from the observer's buffers and the world."""
+        w, o = self.world, self.observer
+        B, R = self.batch_size[0], self.R
+        others, other_mask = o.others(w.robot_active)
+        goal_mask = w.goal_active.unsqueeze(1) & w.robot_active.unsqueeze(-1)
+        obs = {
+            "goals": o.goals,
+            "others": others,
+            "lidar": o.scan,
+            "time": (w.time.view(B, 1, 1) * w.robot_active.unsqueeze(-1)).expand(B, R, 1),
+            "goal_mask": goal_mask,
+            "other_mask": other_mask,
+        }
+        if self.spec.observation.claimed_flags:
+            obs["goal_claimed"] = ((w.goal_owner >= 0).unsqueeze(1) & goal_mask).float()
+        owner = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)  # [B, R, G]
+        claimed_goal = torch.where(owner.any(-1), owner.float().argmax(-1), -1)
+        agents = TensorDict(
+            {
+                "observation": TensorDict(obs, batch_size=(B, R)),
+                "active": (w.robot_active & ~w.robot_done).unsqueeze(-1),
+                "claimed_goal": claimed_goal.unsqueeze(-1),
+            },
+            batch_size=(B, R),
+        )
+        return TensorDict(
+            {"agents": agents, "success": w.last_success.unsqueeze(-1), "stage_id": w.stage_id.unsqueeze(-1)},
+            batch_size=(B,),
+            device=self.device,
+        )
+
+
+def make_env(scenario: str | dict[str, Any] | ScenarioSpec = "full", num_envs: int = 1, device: torch.device | str = "cpu", **overrides: Any) -> MultiRobotEnv:
+    """The TorchRL environment for a scenario name under ``configs/scenarios/``, a YAML path or a dict.
+
+    ``overrides`` are ``section={...}`` dicts or ``**{"section.key": value}`` pairs, e.g.
+    ``make_env("full", num_envs=64, robots={"count": 2}, **{"lidar.noise_std": 0.01})``.
+    """
+    return MultiRobotEnv(load_scenario(scenario, **overrides), num_envs=num_envs, device=device)

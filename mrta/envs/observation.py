@@ -1,0 +1,87 @@
+"""The paper's per-robot observation ``O = [O_c, O_o, O_l, O_t]`` with frame history.
+
+- ``goals``  ``[H, 4, G]``: distance, bearing, and their time derivatives for every goal (O_c).
+- ``others`` ``[H, R-1, 4, G]``: the same features seen from each other robot (O_o), ordered
+  ``i+1, i+2, ...`` (mod R) so that every robot sees its team in the same relative order.
+- ``lidar``  ``[H, 2, bins]``: readings and their time derivative (O_l), min-pooled to ``bins``.
+- ``time``   ``[1]``: seconds since the episode started (O_t).
+
+Frames are newest first; a reset fills the whole history with the first frame (derivatives 0).
+Inactive goals and robots are zero here and flagged by the masks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+from mrta.envs.scenario import ScenarioSpec
+
+
+def wrap_angle(a: Tensor) -> Tensor:
+    """Angles mapped to ``[-pi, pi)``."""
+    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+class Observer:
+    """Keeps the previous frame (for derivatives) and the history buffers of ``B`` arenas."""
+
+    def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device) -> None:
+        self.spec = spec
+        B, R, G = num_envs, spec.robots.slots, spec.goals.slots
+        self.H, self.bins, self.dt = spec.observation.history, spec.lidar_bins, spec.episode.control_period
+        z = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
+        self.dist, self.bearing, self.dist0 = z(B, R, G), z(B, R, G), z(B, R, G)
+        self.prev_dist = z(B, R, G)
+        self.lidar = z(B, R, self.bins)
+        self.goals = z(B, R, self.H, 4, G)
+        self.scan = z(B, R, self.H, 2, self.bins)
+        # others[i, k] = (i + 1 + k) % R
+        self.perm = (torch.arange(R, device=device).view(-1, 1) + torch.arange(1, R, device=device)) % R
+
+    def polar(self, robot_pos: Tensor, robot_yaw: Tensor, goal_pos: Tensor) -> tuple[Tensor, Tensor]:
+        d = goal_pos.unsqueeze(1) - robot_pos.unsqueeze(2)  # [B, R, G, 2]
+        dist = d.norm(dim=-1)
+        bearing = wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - robot_yaw.unsqueeze(-1))
+        return dist, bearing
+
+    def pool(self, ranges: Tensor) -> Tensor:
+        B, R, N = ranges.shape
+        return ranges.view(B, R, self.bins, N // self.bins).amin(-1)
+
+    def reset(self, idx: Tensor, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:
+        """Start the history of environments ``idx`` from their current frame (``[n, ...]`` inputs)."""
+        self.dist[idx], self.bearing[idx], self.dist0[idx], self.prev_dist[idx] = dist, bearing, dist, dist
+        lid = self.pool(lidar)
+        self.lidar[idx] = lid
+        zero = torch.zeros_like(dist)
+        frame = torch.stack((dist, bearing, zero, zero), dim=2) * valid.unsqueeze(2)  # [n, R, 4, G]
+        self.goals[idx] = frame.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
+        scan = torch.stack((lid, torch.zeros_like(lid)), dim=2)
+        self.scan[idx] = scan.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
+
+    def step(self, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:
+        """Append the frame of every environment (``[B, ...]`` inputs)."""
+        ddist = (dist - self.dist) / self.dt
+        dbear = wrap_angle(bearing - self.bearing) / self.dt
+        self.prev_dist = self.dist
+        self.dist, self.bearing = dist, bearing
+        lid = self.pool(lidar)
+        dlid = (lid - self.lidar) / self.dt
+        self.lidar = lid
+        frame = torch.stack((dist, bearing, ddist, dbear), dim=2) * valid.unsqueeze(2)
+        scan = torch.stack((lid, dlid), dim=2)
+        if self.H == 1:
+            self.goals, self.scan = frame.unsqueeze(2), scan.unsqueeze(2)
+        else:
+            self.goals = torch.cat((frame.unsqueeze(2), self.goals[:, :, :-1]), dim=2)
+            self.scan = torch.cat((scan.unsqueeze(2), self.scan[:, :, :-1]), dim=2)
+
+    def others(self, robot_valid: Tensor) -> tuple[Tensor, Tensor]:
+        """``[B, R, H, R-1, 4, G]`` goal features of the other robots and their mask ``[B, R, R-1]``."""
+        other = self.goals[:, self.perm]  # [B, R, R-1, H, 4, G]
+        mask = robot_valid[:, self.perm]  # [B, R, R-1]
+        other = other * mask.view(*mask.shape, 1, 1, 1)
+        return other.transpose(2, 3), mask

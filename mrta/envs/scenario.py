@@ -1,0 +1,442 @@
+"""The scenario specification: every number the simulator uses, validated before anything runs.
+
+A scenario is a YAML file under ``configs/scenarios/`` (or a dict) with the sections below.
+Loading is strict, in the VMAS spirit: an unknown key, a wrong type or an out-of-range value
+raises ``ScenarioError`` naming the offending field (``lidar.range_max``), so a typo never
+silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario field is unknown, of the wrong type, or out of range."""
+
+
+@dataclass(frozen=True)
+class Arena:
+    size: float = 5.0
+    """Side of the square arena in metres; walls bound ``[0, size]^2``."""
+
+
+@dataclass(frozen=True)
+class Robots:
+    slots: int = 4
+    """Agent slots of the environment (fixed for a run; a stage may activate fewer)."""
+    count: int = 4
+    """Active robots in this scenario."""
+    radius: float = 0.2
+    """Collision radius in metres (TurtleBot3 Waffle Pi footprint is about 0.2 m)."""
+    max_linear_speed: float = 0.26
+    """m/s; action +1 maps to this forward speed, -1 to the same speed backwards."""
+    max_angular_speed: float = 1.82
+    """rad/s; action +1 maps to this counter-clockwise turn rate."""
+
+
+@dataclass(frozen=True)
+class Goals:
+    slots: int = 4
+    """Goal slots of the environment (fixed for a run)."""
+    count: int = 4
+    """Active goals (the paper: as many as robots)."""
+    tolerance: float = 0.25
+    """A robot whose centre comes within this distance of a goal reaches it (m)."""
+    resample: Literal["on_success", "every_n_episodes", "every_episode"] = "on_success"
+    """When goals move: after an all-goals episode (paper training), every n (paper test), always."""
+    resample_every: int = 5
+    """n for ``every_n_episodes`` (the paper's test protocol uses 5)."""
+
+
+@dataclass(frozen=True)
+class StaticObstacles:
+    circles: int = 6
+    """Number of cylinders."""
+    boxes: int = 6
+    """Number of rectangles."""
+    circle_radius: tuple[float, float] = (0.1, 0.25)
+    """Uniform range of cylinder radii (m)."""
+    box_half_size: tuple[float, float] = (0.1, 0.25)
+    """Uniform range of each rectangle half side (m), drawn per side."""
+    rotate_boxes: bool = True
+    """Rectangles get a uniform random yaw; False keeps them axis-aligned."""
+    circle_slots: int | None = None
+    """Cylinder slots (a later stage may use up to this many); default: ``circles``."""
+    box_slots: int | None = None
+    """Rectangle slots; default: ``boxes``."""
+
+
+@dataclass(frozen=True)
+class MovingObstacles:
+    count: int = 2
+    """Number of moving cylinders."""
+    radius: float = 0.2
+    """Their radius (m)."""
+    speed: float = 0.2
+    """Their speed (m/s)."""
+    motion: Literal["bounce", "waypoints"] = "bounce"
+    """``bounce``: straight lines reflected by walls and obstacles; ``waypoints``: random targets."""
+    slots: int | None = None
+    """Moving-obstacle slots; default: ``count``."""
+
+
+@dataclass(frozen=True)
+class Spawn:
+    obstacle_gap: float = 0.45
+    """Minimum free gap between obstacles and from obstacles to walls (m), so robots can pass."""
+    robot_clearance: float = 0.3
+    """Minimum free gap around a spawned robot to any obstacle, wall or robot (m)."""
+    goal_clearance: float = 0.1
+    """Minimum free gap between a parked robot on a goal and any obstacle or wall (m)."""
+    min_robot_goal_distance: float = 1.0
+    """No goal closer than this to any robot at spawn (m)."""
+    max_robot_goal_distance: float | None = None
+    """Optional upper bound on each robot's distance to its nearest goal at spawn (m)."""
+    moving_clearance: float = 0.6
+    """Minimum distance from a moving obstacle to a robot or goal at spawn (m)."""
+    attempts: int = 64
+    """Candidate positions drawn per entity per round (vectorized rejection sampling)."""
+    rounds: int = 32
+    """Rounds of candidates before the arena is declared too crowded."""
+
+
+@dataclass(frozen=True)
+class Episode:
+    t_max: float = 120.0
+    """Episode time limit in seconds (paper: 120 s); reaching it truncates."""
+    control_period: float = 0.1
+    """Seconds between two actions."""
+    substeps: int | None = None
+    """Integration sub-steps per action; default: the fewest that keep every relative motion
+    under a quarter of the thinnest collision margin (no tunnelling)."""
+    collision_rule: Literal["end_episode", "end_agent"] = "end_episode"
+    """``end_episode``: any collision ends the episode for all (paper); ``end_agent``: only
+    the robot that collided stops, parked as an obstacle."""
+
+
+@dataclass(frozen=True)
+class Lidar:
+    beams: int = 360
+    """Beams over 360 degrees (LDS-01: 360)."""
+    range_min: float = 0.12
+    """Readings below this are reported as this (m)."""
+    range_max: float = 3.5
+    """Readings beyond this are reported as this (m)."""
+    noise_std: float = 0.0
+    """Std of additive Gaussian noise on each reading (m)."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    history: int = 1
+    """Frames of goal and lidar features stacked, newest first (paper: 75)."""
+    lidar_bins: int | None = None
+    """Lidar readings in the observation after min-pooling adjacent beams; default: ``beams``."""
+    claimed_flags: bool = True
+    """Add a per-goal 'claimed' flag (not in the paper; see docs/paper-deviations.md)."""
+
+
+@dataclass(frozen=True)
+class Reward:
+    goal: float = 100.0
+    """Reward for reaching an unclaimed goal (eq. 3)."""
+    occupied_goal: float = 0.0
+    """Reward, instead of the motion terms, while at a goal another robot holds (eq. 3)."""
+    collision: float = -100.0
+    """Reward for colliding (eq. 3)."""
+    terms: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {
+            "distance": {"weight": 1.0},
+            "heading": {"weight": 1.0},
+            "obstacle": {"weight": 1.0},
+            "others": {"weight": 1.0},
+            "time": {"weight": 1.0},
+        }
+    )
+    """Motion terms ``name: {weight: w, param: value}``, summed while moving (eq. 3-8);
+    names from ``mrta.envs.rewards.REWARD_TERMS`` or ``package.module:function``."""
+
+
+@dataclass(frozen=True)
+class Sim:
+    compile: bool = False
+    """Compile the lidar with torch.compile (seconds once per shape; several times faster)."""
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    name: str = "custom"
+    """Scenario name, for logs."""
+    arena: Arena = field(default_factory=Arena)
+    robots: Robots = field(default_factory=Robots)
+    goals: Goals = field(default_factory=Goals)
+    static_obstacles: StaticObstacles = field(default_factory=StaticObstacles)
+    moving_obstacles: MovingObstacles = field(default_factory=MovingObstacles)
+    spawn: Spawn = field(default_factory=Spawn)
+    episode: Episode = field(default_factory=Episode)
+    lidar: Lidar = field(default_factory=Lidar)
+    observation: Observation = field(default_factory=Observation)
+    reward: Reward = field(default_factory=Reward)
+    sim: Sim = field(default_factory=Sim)
+
+    # -- derived sizes (slots never change during a run) -------------------------------------
+    @property
+    def circle_slots(self) -> int:
+        s = self.static_obstacles
+        return s.circles if s.circle_slots is None else s.circle_slots
+
+    @property
+    def box_slots(self) -> int:
+        s = self.static_obstacles
+        return s.boxes if s.box_slots is None else s.box_slots
+
+    @property
+    def moving_slots(self) -> int:
+        m = self.moving_obstacles
+        return m.count if m.slots is None else m.slots
+
+    @property
+    def lidar_bins(self) -> int:
+        o = self.observation
+        return self.lidar.beams if o.lidar_bins is None else o.lidar_bins
+
+    @property
+    def substeps(self) -> int:
+        if self.episode.substeps is not None:
+            return self.episode.substeps
+        dt = self.episode.control_period
+        rel = (2 * self.robots.max_linear_speed + 2 * self.moving_obstacles.speed) * dt
+        thinnest = 2 * self.robots.radius + 2 * min(
+            self.static_obstacles.box_half_size[0], self.static_obstacles.circle_radius[0]
+        )
+        return max(1, math.ceil(rel / (0.25 * thinnest)))
+
+    def validate(self) -> ScenarioSpec:
+        """Range checks that need more than one field; returns self for chaining."""
+        _check_ranges(self)
+        return self
+
+    def replace(self, **overrides: Any) -> ScenarioSpec:
+        """A copy with ``section.key=value`` (or whole-section dict) overrides, re-validated."""
+        return from_dict(_merge(to_dict(self), _nest(overrides)))
+
+
+# -- loading --------------------------------------------------------------------------------
+
+
+def to_dict(spec: Any) -> dict[str, Any]:
+    """The spec as plain nested dicts and lists (YAML-ready)."""
+
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple):
+            return list(v)
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v
+
+    return plain(spec)
+
+
+def from_dict(data: dict[str, Any]) -> ScenarioSpec:
+    """Build and validate a spec from nested dicts; missing keys take their defaults."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario must be a mapping, got {type(data).__name__}")
+    return _build(ScenarioSpec, data, "").validate()
+
+
+def load_scenario(scenario: str | Path | dict[str, Any] | ScenarioSpec, **overrides: Any) -> ScenarioSpec:
+    """A spec from a name under ``configs/scenarios/``, a YAML path, a dict or a spec.
+
+    ``overrides`` are ``section={...}`` dicts or ``"section.key"=value`` pairs applied on top.
+    """
+    if isinstance(scenario, ScenarioSpec):
+        base = to_dict(scenario)
+    elif isinstance(scenario, dict):
+        base = scenario
+    else:
+        path = Path(scenario)
+        if path.suffix not in (".yaml", ".yml"):
+            path = SCENARIO_DIR / f"{scenario}.yaml"
+        if not path.is_file():
+            known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+            raise ScenarioError(f"unknown scenario {str(scenario)!r}: no file {path} (shipped: {known})")
+        with open(path) as f:
+            base = yaml.safe_load(f) or {}
+        base.setdefault("name", path.stem)
+    return from_dict(_merge(base, _nest(overrides)))
+
+
+def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        parts = key.split(".")
+        node = out
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "terms":
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        where = prefix.rstrip(".") or "scenario"
+        raise ScenarioError(f"unknown key {prefix}{unknown[0]!r} in {where} (allowed: {sorted(names)})")
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _coerce(value, hints[name], f"{prefix}{name}")
+    return cls(**kwargs)
+
+
+def _coerce(value: Any, tp: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{key} must be a mapping, got {value!r}")
+        return _build(tp, value, key + ".")
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, key)
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            raise ScenarioError(f"{key} must be one of {list(typing.get_args(tp))}, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple) or len(value) != 2:
+            raise ScenarioError(f"{key} must be a [low, high] pair, got {value!r}")
+        lo, hi = (_coerce(v, float, key) for v in value)
+        if lo > hi:
+            raise ScenarioError(f"{key} must have low <= high, got {value!r}")
+        return (lo, hi)
+    if origin is dict:
+        if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+            raise ScenarioError(f"{key} must map names to mappings, got {value!r}")
+        return {str(k): dict(v) for k, v in value.items()}
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{key} must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{key} must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(f"{key} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ScenarioError(f"{key} must be finite, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{key} must be a string, got {value!r}")
+        return value
+    raise TypeError(f"unsupported field type {tp} for {key}")  # a bug in this module
+
+
+def _check_ranges(s: ScenarioSpec) -> None:
+    def need(ok: bool, key: str, msg: str) -> None:
+        if not ok:
+            raise ScenarioError(f"{key} {msg}")
+
+    positive = {
+        "arena.size": s.arena.size,
+        "robots.radius": s.robots.radius,
+        "robots.max_linear_speed": s.robots.max_linear_speed,
+        "robots.max_angular_speed": s.robots.max_angular_speed,
+        "goals.tolerance": s.goals.tolerance,
+        "moving_obstacles.radius": s.moving_obstacles.radius,
+        "episode.t_max": s.episode.t_max,
+        "episode.control_period": s.episode.control_period,
+        "lidar.range_max": s.lidar.range_max,
+    }
+    for key, v in positive.items():
+        need(v > 0, key, f"must be > 0, got {v}")
+    non_negative = {
+        "moving_obstacles.speed": s.moving_obstacles.speed,
+        "lidar.range_min": s.lidar.range_min,
+        "lidar.noise_std": s.lidar.noise_std,
+        "spawn.obstacle_gap": s.spawn.obstacle_gap,
+        "spawn.robot_clearance": s.spawn.robot_clearance,
+        "spawn.goal_clearance": s.spawn.goal_clearance,
+        "spawn.min_robot_goal_distance": s.spawn.min_robot_goal_distance,
+        "spawn.moving_clearance": s.spawn.moving_clearance,
+        "static_obstacles.circles": s.static_obstacles.circles,
+        "static_obstacles.boxes": s.static_obstacles.boxes,
+        "moving_obstacles.count": s.moving_obstacles.count,
+    }
+    for key, v in non_negative.items():
+        need(v >= 0, key, f"must be >= 0, got {v}")
+    for key, (lo, _) in {
+        "static_obstacles.circle_radius": s.static_obstacles.circle_radius,
+        "static_obstacles.box_half_size": s.static_obstacles.box_half_size,
+    }.items():
+        need(lo > 0, key, f"must be > 0, got low {lo}")
+    need(s.robots.slots >= 1, "robots.slots", f"must be >= 1, got {s.robots.slots}")
+    need(s.goals.slots >= 1, "goals.slots", f"must be >= 1, got {s.goals.slots}")
+    need(1 <= s.robots.count <= s.robots.slots, "robots.count",
+         f"must be in [1, robots.slots={s.robots.slots}], got {s.robots.count}")
+    need(1 <= s.goals.count <= s.goals.slots, "goals.count",
+         f"must be in [1, goals.slots={s.goals.slots}], got {s.goals.count}")
+    need(s.goals.resample_every >= 1, "goals.resample_every", f"must be >= 1, got {s.goals.resample_every}")
+    need(s.circle_slots >= s.static_obstacles.circles, "static_obstacles.circle_slots",
+         f"must be >= circles={s.static_obstacles.circles}, got {s.circle_slots}")
+    need(s.box_slots >= s.static_obstacles.boxes, "static_obstacles.box_slots",
+         f"must be >= boxes={s.static_obstacles.boxes}, got {s.box_slots}")
+    need(s.moving_slots >= s.moving_obstacles.count, "moving_obstacles.slots",
+         f"must be >= count={s.moving_obstacles.count}, got {s.moving_slots}")
+    need(s.lidar.range_min < s.lidar.range_max, "lidar.range_min",
+         f"must be < lidar.range_max={s.lidar.range_max}, got {s.lidar.range_min}")
+    need(s.lidar.beams >= 4, "lidar.beams", f"must be >= 4, got {s.lidar.beams}")
+    need(s.observation.history >= 1, "observation.history", f"must be >= 1, got {s.observation.history}")
+    bins = s.lidar_bins
+    need(bins >= 1 and s.lidar.beams % bins == 0, "observation.lidar_bins",
+         f"must divide lidar.beams={s.lidar.beams}, got {bins}")
+    if s.episode.substeps is not None:
+        need(s.episode.substeps >= 1, "episode.substeps", f"must be >= 1, got {s.episode.substeps}")
+    need(s.spawn.attempts >= 1, "spawn.attempts", f"must be >= 1, got {s.spawn.attempts}")
+    need(s.spawn.rounds >= 1, "spawn.rounds", f"must be >= 1, got {s.spawn.rounds}")
+    mx = s.spawn.max_robot_goal_distance
+    if mx is not None:
+        need(mx > s.spawn.min_robot_goal_distance, "spawn.max_robot_goal_distance",
+             f"must be > spawn.min_robot_goal_distance={s.spawn.min_robot_goal_distance}, got {mx}")
+    # Area bound: the disks every entity needs cannot cover more than the arena.
+    r = s.robots.radius
+    need_area = math.pi * (
+        s.static_obstacles.circles * (s.static_obstacles.circle_radius[1] + s.spawn.obstacle_gap / 2) ** 2
+        + s.static_obstacles.boxes * (math.sqrt(2) * s.static_obstacles.box_half_size[1] + s.spawn.obstacle_gap / 2) ** 2
+        + s.moving_obstacles.count * (s.moving_obstacles.radius + s.spawn.obstacle_gap / 2) ** 2
+        + s.robots.count * (r + s.spawn.robot_clearance / 2) ** 2
+        + s.goals.count * (r + s.spawn.goal_clearance / 2) ** 2
+    )
+    need(need_area < 0.6 * s.arena.size**2, "arena.size",
+         f"{s.arena.size} m is too small for the requested robots, goals and obstacles "
+         f"(they need about {need_area:.1f} m^2 of {s.arena.size**2:.1f} m^2; "
+         f"reduce counts, sizes or clearances)")

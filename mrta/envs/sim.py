@@ -1,0 +1,431 @@
+"""The batched world: state tensors, spawning, unicycle kinematics, collisions and goal claiming.
+
+Everything is a tensor with a leading batch dimension ``B`` (``[B, R, ...]`` for robots), and
+``step`` has no Python loop over environments or robots. The world knows nothing about
+observations, rewards or learning; ``mrta.envs.env`` builds those on top of it.
+
+Per-environment parameters that a curriculum stage changes (arena size, time limit, collision
+rule, ...) are tensors ``[B]`` copied from the *pending* stage when that environment resets,
+so a stage change never touches an episode in progress.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from mrta.envs.geometry import box_sdf, circle_sdf, masked_min, wall_gap
+from mrta.envs.lidar import beam_angles, cast_rays
+from mrta.envs.scenario import ScenarioError, ScenarioSpec
+
+
+class SpawnError(RuntimeError):
+    """The arena is too crowded to place every entity with its clearances."""
+
+
+@dataclass
+class StepEvents:
+    """What happened to each robot during one control step (all ``[B, R]`` unless noted)."""
+
+    acting: Tensor
+    """Robots that were driving at the start of the step."""
+    collided: Tensor
+    """Robots that touched a wall, an obstacle or another robot."""
+    claimed: Tensor
+    """Robots that reached an unclaimed goal and claimed it."""
+    occupied: Tensor
+    """Robots within tolerance of a goal another robot holds (and claiming none)."""
+    success: Tensor
+    """``[B]`` every claimable goal is claimed."""
+    terminated: Tensor
+    """``[B]`` the episode ended (success, or a collision under ``end_episode``, or all robots stopped)."""
+    truncated: Tensor
+    """``[B]`` the time limit was reached first."""
+
+
+class World:
+    """State and physics of ``B`` independent arenas."""
+
+    def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
+        self.spec = spec
+        self.B = num_envs
+        self.device = torch.device(device)
+        self.R, self.G = spec.robots.slots, spec.goals.slots
+        self.C, self.S, self.M = spec.circle_slots, spec.box_slots, spec.moving_slots
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(0)
+        B, R, G, dev = self.B, self.R, self.G, self.device
+        z = lambda *shape, dtype=torch.float32: torch.zeros(*shape, dtype=dtype, device=dev)  # noqa: E731
+        # robots
+        self.robot_pos, self.robot_yaw = z(B, R, 2), z(B, R)
+        self.robot_active = z(B, R, dtype=torch.bool)  # slot used in this episode
+        self.robot_done = z(B, R, dtype=torch.bool)  # parked: claimed a goal or crashed (end_agent)
+        self.robot_cmd = z(B, R, 2)  # last (v, w) actually applied
+        # goals
+        self.goal_pos, self.goal_active = z(B, G, 2), z(B, G, dtype=torch.bool)
+        self.goal_owner = torch.full((B, G), -1, dtype=torch.long, device=dev)
+        # static obstacles
+        self.circ_pos, self.circ_r, self.circ_active = z(B, self.C, 2), z(B, self.C), z(B, self.C, dtype=torch.bool)
+        self.box_pos, self.box_half, self.box_yaw = z(B, self.S, 2), z(B, self.S, 2), z(B, self.S)
+        self.box_active = z(B, self.S, dtype=torch.bool)
+        # moving obstacles
+        self.mov_pos, self.mov_vel, self.mov_target = z(B, self.M, 2), z(B, self.M, 2), z(B, self.M, 2)
+        self.mov_r, self.mov_active = z(B, self.M), z(B, self.M, dtype=torch.bool)
+        # episode bookkeeping
+        self.time = z(B)
+        self.episodes_since_layout = z(B, dtype=torch.long)
+        self.last_success = z(B, dtype=torch.bool)
+        self.has_layout = z(B, dtype=torch.bool)
+        # per-environment stage parameters, copied from the pending stage at reset
+        self.arena_size = torch.full((B,), spec.arena.size, device=dev)
+        self.t_max = torch.full((B,), spec.episode.t_max, device=dev)
+        self.end_episode = torch.full((B,), spec.episode.collision_rule == "end_episode", device=dev)
+        self.tolerance = torch.full((B,), spec.goals.tolerance, device=dev)
+        self.stage_id = z(B, dtype=torch.long)
+        self.pending, self.pending_id = spec, 0
+        # lidar
+        ang = beam_angles(spec.lidar.beams, device=dev)
+        self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
+        self._cast_full = torch.compile(cast_rays, dynamic=False) if spec.sim.compile else cast_rays
+        self._eye = torch.eye(R, dtype=torch.bool, device=dev)
+
+    # -- stages --------------------------------------------------------------------------------
+    def set_stage(self, stage: ScenarioSpec, stage_id: int) -> None:
+        """Use ``stage`` for every environment from its next reset on."""
+        base = self.spec
+        fixed = {
+            "robots.slots": (stage.robots.slots, base.robots.slots),
+            "goals.slots": (stage.goals.slots, base.goals.slots),
+            "robots.radius": (stage.robots.radius, base.robots.radius),
+            "lidar": (stage.lidar, base.lidar),
+            "observation": (stage.observation, base.observation),
+            "episode.control_period": (stage.episode.control_period, base.episode.control_period),
+        }
+        for key, (new, old) in fixed.items():
+            if new != old:
+                raise ScenarioError(f"stage {stage_id}: {key} cannot change during a run ({old} -> {new})")
+        for key, n, slots in (
+            ("static_obstacles.circles", stage.static_obstacles.circles, self.C),
+            ("static_obstacles.boxes", stage.static_obstacles.boxes, self.S),
+            ("moving_obstacles.count", stage.moving_obstacles.count, self.M),
+        ):
+            if n > slots:
+                raise ScenarioError(f"stage {stage_id}: {key}={n} exceeds the environment's {slots} slots")
+        self.pending, self.pending_id = stage, int(stage_id)
+
+    # -- reset and spawning --------------------------------------------------------------------
+    def reset(self, mask: Tensor) -> None:
+        """Start a new episode in every environment where ``mask`` (``[B]`` bool) holds."""
+        idx = mask.nonzero().squeeze(-1)
+        if idx.numel() == 0:
+            return
+        st = self.pending
+        new_stage = self.stage_id[idx] != self.pending_id
+        self.arena_size[idx] = st.arena.size
+        self.t_max[idx] = st.episode.t_max
+        self.end_episode[idx] = st.episode.collision_rule == "end_episode"
+        self.tolerance[idx] = st.goals.tolerance
+        self.stage_id[idx] = self.pending_id
+
+        done_eps = self.episodes_since_layout[idx] + 1
+        policy = st.goals.resample
+        if policy == "every_episode":
+            relayout = torch.ones_like(new_stage)
+        elif policy == "on_success":
+            relayout = self.last_success[idx]
+        else:
+            relayout = done_eps >= st.goals.resample_every
+        relayout = relayout | new_stage | ~self.has_layout[idx]
+        self.episodes_since_layout[idx] = torch.where(relayout, 0, done_eps)
+        lay = idx[relayout]
+        if lay.numel():
+            self._spawn_layout(lay, st)
+            self.has_layout[lay] = True
+        self._spawn_episode(idx, st)
+        self.time[idx] = 0.0
+        self.last_success[idx] = False
+
+    def _uniform(self, n: int, k: int, lo: Tensor, hi: Tensor) -> Tensor:
+        """``[n, k, 2]`` points uniform in ``[lo, hi]^2`` (``lo``, ``hi``: ``[n]``)."""
+        u = torch.rand(n, k, 2, generator=self.generator, device=self.device)
+        return lo.view(-1, 1, 1) + u * (hi - lo).view(-1, 1, 1)
+
+    def _rand(self, *shape: int) -> Tensor:
+        return torch.rand(*shape, generator=self.generator, device=self.device)
+
+    def _place(self, idx: Tensor, radius: Tensor, what: str, gap_fn) -> Tensor:
+        """Rejection-sample one point per environment in ``idx`` with ``gap_fn(p) >= 0``.
+
+        ``radius`` ``[n]`` keeps the point that far from the walls; ``gap_fn`` maps candidates
+        ``[n, A, 2]`` (and the row indices they belong to) to a slack ``[n, A]``.
+        """
+        sp = self.spec.spawn
+        n = idx.numel()
+        out = torch.zeros(n, 2, device=self.device)
+        todo = torch.arange(n, device=self.device)
+        side = self.arena_size[idx]
+        for _ in range(sp.rounds):
+            cand = self._uniform(todo.numel(), sp.attempts, radius[todo], side[todo] - radius[todo])
+            ok = gap_fn(cand, todo) >= 0
+            first = ok.float().argmax(dim=1)
+            found = ok.any(dim=1)
+            out[todo[found]] = cand[found, first[found]]
+            todo = todo[~found]
+            if todo.numel() == 0:
+                return out
+        raise SpawnError(
+            f"could not place {what} in {todo.numel()} of {n} arenas after "
+            f"{sp.rounds}x{sp.attempts} candidates: the arena is too crowded for the requested "
+            f"counts, sizes and clearances (spawn.*, static_obstacles.*, arena.size)"
+        )
+
+    def _spawn_layout(self, idx: Tensor, st: ScenarioSpec) -> None:
+        """Static obstacles and goals for the environments ``idx``."""
+        n, dev = idx.numel(), self.device
+        so, sp, gap = st.static_obstacles, st.spawn, st.spawn.obstacle_gap
+        r = st.robots.radius
+        # sizes first (slots beyond the stage's count are inactive)
+        half = so.box_half_size[0] + self._rand(n, self.S, 2) * (so.box_half_size[1] - so.box_half_size[0])
+        byaw = self._rand(n, self.S) * (math.pi if so.rotate_boxes else 0.0)
+        crad = so.circle_radius[0] + self._rand(n, self.C) * (so.circle_radius[1] - so.circle_radius[0])
+        bact = torch.arange(self.S, device=dev).expand(n, -1) < so.boxes
+        cact = torch.arange(self.C, device=dev).expand(n, -1) < so.circles
+        bpos, cpos = torch.zeros(n, self.S, 2, device=dev), torch.zeros(n, self.C, 2, device=dev)
+        bplaced = torch.zeros(n, self.S, dtype=torch.bool, device=dev)
+        cplaced = torch.zeros(n, self.C, dtype=torch.bool, device=dev)
+
+        def obstacle_gap(p: Tensor, rows: Tensor, rad: Tensor) -> Tensor:
+            """Free space between a disk of radius ``rad`` at ``p`` and everything placed so far."""
+            g_box = masked_min(box_sdf(p, bpos[rows], half[rows], byaw[rows])[0], bplaced[rows].unsqueeze(1))
+            g_circ = masked_min(circle_sdf(p, cpos[rows], crad[rows])[0], cplaced[rows].unsqueeze(1))
+            return torch.minimum(g_box, g_circ) - rad.view(-1, 1)
+
+        for j in range(self.S):
+            rows = bact[:, j].nonzero().squeeze(-1)
+            if rows.numel() == 0:
+                continue
+            bound = half[rows, j].norm(dim=-1)
+            p = self._place(
+                idx[rows], bound + gap, f"rectangle {j}", lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap
+            )
+            bpos[rows, j], bplaced[rows, j] = p, True
+        for j in range(self.C):
+            rows = cact[:, j].nonzero().squeeze(-1)
+            if rows.numel() == 0:
+                continue
+            rad = crad[rows, j]
+            p = self._place(idx[rows], rad + gap, f"cylinder {j}", lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap)
+            cpos[rows, j], cplaced[rows, j] = p, True
+
+        gact = torch.arange(self.G, device=dev).expand(n, -1) < st.goals.count
+        gpos = torch.zeros(n, self.G, 2, device=dev)
+        gplaced = torch.zeros(n, self.G, dtype=torch.bool, device=dev)
+        need = r + sp.goal_clearance
+        for j in range(self.G):
+            rows = gact[:, j].nonzero().squeeze(-1)
+            if rows.numel() == 0:
+                continue
+
+            def goal_gap(c: Tensor, t: Tensor, rows: Tensor = rows) -> Tensor:
+                rr = rows[t]
+                g = obstacle_gap(c, rr, torch.full((t.numel(),), need, device=dev))
+                gg = masked_min(circle_sdf(c, gpos[rr], torch.zeros(t.numel(), self.G, device=dev))[0], gplaced[rr].unsqueeze(1))
+                return torch.minimum(g, gg - (2 * r + sp.goal_clearance))
+
+            gpos[rows, j] = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), f"goal {j}", goal_gap)
+            gplaced[rows, j] = True
+
+        far = torch.full((), -100.0, device=dev)  # inactive shapes are parked far outside
+        self.box_pos[idx] = torch.where(bact.unsqueeze(-1), bpos, far)
+        self.box_half[idx], self.box_yaw[idx], self.box_active[idx] = half, byaw, bact
+        self.circ_pos[idx] = torch.where(cact.unsqueeze(-1), cpos, far)
+        self.circ_r[idx], self.circ_active[idx] = crad, cact
+        self.goal_pos[idx] = torch.where(gact.unsqueeze(-1), gpos, far)
+        self.goal_active[idx] = gact
+
+    def _static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
+        """Free distance ``[n, A]`` from points to static obstacles and walls in environments ``envs``."""
+        g_box = masked_min(box_sdf(p, self.box_pos[envs], self.box_half[envs], self.box_yaw[envs])[0], self.box_active[envs].unsqueeze(1))
+        g_circ = masked_min(circle_sdf(p, self.circ_pos[envs], self.circ_r[envs])[0], self.circ_active[envs].unsqueeze(1))
+        return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, self.arena_size[envs]))
+
+    def _spawn_episode(self, idx: Tensor, st: ScenarioSpec) -> None:
+        """Moving obstacles and robots for the environments ``idx`` (layout already in place)."""
+        n, dev, sp = idx.numel(), self.device, st.spawn
+        r, mo = st.robots.radius, st.moving_obstacles
+        mact = torch.arange(self.M, device=dev).expand(n, -1) < mo.count
+        mpos = torch.full((n, self.M, 2), -100.0, device=dev)
+        for j in range(mo.count):
+            p = self._place(
+                idx, torch.full((n,), mo.radius + 0.05, device=dev), f"moving obstacle {j}",
+                lambda c, t: torch.minimum(
+                    self._static_gap(c, idx[t]) - (mo.radius + 0.05),
+                    masked_min(circle_sdf(c, mpos[t], torch.full((t.numel(), self.M), mo.radius, device=dev))[0],
+                               mact[t].unsqueeze(1) & (torch.arange(self.M, device=dev) < j)) - mo.radius - 0.05,
+                ),
+            )
+            mpos[:, j] = p
+        heading = self._rand(n, self.M) * 2 * math.pi
+        self.mov_pos[idx] = mpos
+        self.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * mo.speed * mact.unsqueeze(-1)
+        self.mov_r[idx], self.mov_active[idx] = mo.radius, mact
+        self.mov_target[idx] = self._uniform(n, self.M, torch.full((n,), 0.5, device=dev), self.arena_size[idx] - 0.5)
+
+        ract = torch.arange(self.R, device=dev).expand(n, -1) < st.robots.count
+        rpos = torch.full((n, self.R, 2), -100.0, device=dev)
+        goals, gact = self.goal_pos[idx], self.goal_active[idx]
+        for j in range(st.robots.count):
+
+            def robot_gap(c: Tensor, t: Tensor, j: int = j) -> Tensor:
+                e = idx[t]
+                g = self._static_gap(c, e) - (r + sp.robot_clearance)
+                prev = masked_min((c.unsqueeze(2) - rpos[t].unsqueeze(1)).norm(dim=-1), (torch.arange(self.R, device=dev) < j).view(1, 1, -1))
+                g = torch.minimum(g, prev - (2 * r + sp.robot_clearance))
+                dm = masked_min(circle_sdf(c, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
+                g = torch.minimum(g, dm - (r + sp.moving_clearance))
+                dg = (c.unsqueeze(2) - goals[t].unsqueeze(1)).norm(dim=-1)  # [n, A, G]
+                g = torch.minimum(g, masked_min(dg, gact[t].unsqueeze(1)) - sp.min_robot_goal_distance)
+                if sp.max_robot_goal_distance is not None:
+                    g = torch.minimum(g, sp.max_robot_goal_distance - masked_min(dg, gact[t].unsqueeze(1)))
+                return g
+
+            rpos[:, j] = self._place(idx, torch.full((n,), r + sp.robot_clearance, device=dev), f"robot {j}", robot_gap)
+        self.robot_pos[idx] = rpos
+        self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
+        self.robot_active[idx] = ract
+        self.robot_done[idx] = False
+        self.robot_cmd[idx] = 0.0
+        self.goal_owner[idx] = -1
+
+    # -- stepping ------------------------------------------------------------------------------
+    def step(self, v: Tensor, w: Tensor) -> StepEvents:
+        """Advance every arena by one control period with linear ``v`` and angular ``w`` (``[B, R]``)."""
+        spec = self.spec
+        n_sub = spec.substeps
+        dt = spec.episode.control_period / n_sub
+        acting = self.robot_active & ~self.robot_done
+        moving = acting.clone()
+        collided = torch.zeros_like(acting)
+        v = torch.where(acting, v, 0.0)
+        w = torch.where(acting, w, 0.0)
+        for _ in range(n_sub):
+            half = self.robot_yaw + 0.5 * w * dt * moving
+            step_len = (v * dt * moving).unsqueeze(-1)
+            self.robot_pos = self.robot_pos + step_len * torch.stack((half.cos(), half.sin()), -1)
+            self.robot_yaw = torch.remainder(self.robot_yaw + w * dt * moving + math.pi, 2 * math.pi) - math.pi
+            self._move_obstacles(dt)
+            hit = self._robot_contacts() & moving
+            collided |= hit
+            moving &= ~hit
+        self.robot_cmd = torch.stack((v * moving, w * moving), -1)
+        self.time = self.time + spec.episode.control_period
+
+        # goals: each driving robot claims the nearest unclaimed goal within tolerance; when two
+        # robots reach the same goal in the same step the closer one (then the lower index) wins.
+        dist = (self.robot_pos.unsqueeze(2) - self.goal_pos.unsqueeze(1)).norm(dim=-1)  # [B, R, G]
+        within = (dist <= self.tolerance.view(-1, 1, 1)) & self.goal_active.unsqueeze(1) & moving.unsqueeze(-1)
+        free = within & (self.goal_owner < 0).unsqueeze(1)
+        choice = torch.where(free, dist, torch.inf).argmin(dim=-1)  # [B, R]
+        wants = free.any(-1)
+        pick = torch.nn.functional.one_hot(choice, self.G).bool() & wants.unsqueeze(-1)  # [B, R, G]
+        winner = torch.where(pick, dist, torch.inf).argmin(dim=1)  # [B, G]
+        claimed = wants & (winner.gather(1, choice) == torch.arange(self.R, device=self.device))
+        won = pick & claimed.unsqueeze(-1)
+        self.goal_owner = torch.where(won.any(1), won.float().argmax(1), self.goal_owner)
+        occupied = within.any(-1) & ~claimed
+
+        end_agent = ~self.end_episode.unsqueeze(-1)
+        self.robot_done |= claimed | (collided & end_agent)
+        n_claimable = torch.minimum(self.robot_active.sum(-1), self.goal_active.sum(-1))
+        success = (self.goal_owner >= 0).sum(-1) >= n_claimable
+        crash_end = (collided & ~end_agent).any(-1)
+        all_stopped = ~(self.robot_active & ~self.robot_done).any(-1)
+        terminated = success | crash_end | all_stopped
+        truncated = (self.time >= self.t_max - 1e-6) & ~terminated
+        self.last_success = success
+        return StepEvents(acting, collided, claimed, occupied, success, terminated, truncated)
+
+    def _robot_contacts(self) -> Tensor:
+        """``[B, R]`` robots touching a wall, an obstacle or another robot right now."""
+        r = self.spec.robots.radius
+        p = self.robot_pos
+        gap = self._static_gap_all(p)
+        dm = masked_min(circle_sdf(p, self.mov_pos, self.mov_r)[0], self.mov_active.unsqueeze(1))
+        dr = (p.unsqueeze(2) - p.unsqueeze(1)).norm(dim=-1)
+        others = self.robot_active.unsqueeze(1) & ~self._eye
+        drr = masked_min(dr, others) - r
+        return torch.minimum(torch.minimum(gap, dm), drr) < r
+
+    def _static_gap_all(self, p: Tensor) -> Tensor:
+        g_box = masked_min(box_sdf(p, self.box_pos, self.box_half, self.box_yaw)[0], self.box_active.unsqueeze(1))
+        g_circ = masked_min(circle_sdf(p, self.circ_pos, self.circ_r)[0], self.circ_active.unsqueeze(1))
+        return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, self.arena_size))
+
+    def _move_obstacles(self, dt: float) -> None:
+        """Moving cylinders: straight lines reflected off walls, static obstacles, parked robots
+        and each other (``bounce``), or straight to random targets (``waypoints``)."""
+        if self.M == 0:
+            return
+        act = self.mov_active.unsqueeze(-1)
+        speed = self.mov_vel.norm(dim=-1, keepdim=True)
+        if self.pending.moving_obstacles.motion == "waypoints":
+            to = self.mov_target - self.mov_pos
+            self.mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
+        pos = self.mov_pos + self.mov_vel * dt * act
+        # the nearest contact among static shapes, parked robots and other moving obstacles
+        sdf_b, n_b = box_sdf(pos, self.box_pos, self.box_half, self.box_yaw)
+        sdf_c, n_c = circle_sdf(pos, self.circ_pos, self.circ_r)
+        parked = self.robot_active & self.robot_done
+        sdf_r, n_r = circle_sdf(pos, self.robot_pos, torch.full_like(self.robot_pos[..., 0], self.spec.robots.radius))
+        sdf_m, n_m = circle_sdf(pos, self.mov_pos, self.mov_r)
+        eye = torch.eye(self.M, dtype=torch.bool, device=self.device)
+        sdf = torch.cat((
+            torch.where(self.box_active.unsqueeze(1), sdf_b, torch.inf),
+            torch.where(self.circ_active.unsqueeze(1), sdf_c, torch.inf),
+            torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
+            torch.where(self.mov_active.unsqueeze(1) & ~eye, sdf_m, torch.inf),
+        ), dim=2) - self.mov_r.unsqueeze(-1)
+        normals = torch.cat((n_b, n_c, n_r, n_m), dim=2)
+        k = sdf.argmin(dim=2, keepdim=True)
+        depth = sdf.gather(2, k).squeeze(2)  # [B, M]
+        normal = normals.gather(2, k.unsqueeze(-1).expand(-1, -1, 1, 2)).squeeze(2)
+        touch = (depth < 0) & self.mov_active
+        vn = (self.mov_vel * normal).sum(-1, keepdim=True)
+        reflect = touch.unsqueeze(-1) & (vn < 0)
+        vel = torch.where(reflect, self.mov_vel - 2 * vn * normal, self.mov_vel)
+        pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
+        # walls
+        lo = self.mov_r.unsqueeze(-1)
+        hi = self.arena_size.view(-1, 1, 1) - lo
+        vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
+        wall = ((pos < lo) | (pos > hi)).any(-1)
+        pos = torch.minimum(torch.maximum(pos, lo), hi)
+        if self.pending.moving_obstacles.motion == "waypoints":
+            arrived = (self.mov_target - pos).norm(dim=-1) < 0.1
+            renew = (arrived | touch | wall) & self.mov_active
+            fresh = self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5
+            self.mov_target = torch.where(renew.unsqueeze(-1), fresh, self.mov_target)
+        self.mov_pos = torch.where(act, pos, self.mov_pos)
+        self.mov_vel = vel
+
+    # -- sensing -------------------------------------------------------------------------------
+    def lidar(self, envs: Tensor | None = None) -> Tensor:
+        """Noise-free ranges ``[b, R, beams]`` for all environments or those in ``envs``."""
+        cast = self._cast_full
+        sel = slice(None) if envs is None else envs
+        if envs is not None:
+            cast = cast_rays  # a subset has a new shape: eager, no recompilation
+        rp, ract = self.robot_pos[sel], self.robot_active[sel]
+        centers = torch.cat((self.circ_pos[sel], self.mov_pos[sel], rp), dim=1)
+        radii = torch.cat((self.circ_r[sel], self.mov_r[sel], torch.full_like(ract, self.spec.robots.radius, dtype=torch.float32)), 1)
+        vis_shape = torch.cat((self.circ_active[sel], self.mov_active[sel], ract), dim=1)  # [b, K]
+        visible = vis_shape.unsqueeze(1).expand(-1, self.R, -1).clone()
+        visible[:, :, -self.R :] &= ~self._eye
+        return cast(
+            rp, self.robot_yaw[sel], centers, radii, visible,
+            self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel],
+            self.arena_size[sel], self.beam_cos, self.beam_sin, self.spec.lidar.range_max,
+        )
