@@ -145,10 +145,7 @@ class MultiRobotEnv(EnvBase):
         idx = mask.nonzero().squeeze(-1)
         if idx.numel():
             self.rewards.reset(idx)
-            dist, bearing = self.observer.polar(w.robot_pos[idx], w.robot_yaw[idx], w.goal_pos[idx])
-            valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
-            lidar = self._sense(w.lidar(idx), w.robot_active[idx])
-            self.observer.reset(idx, dist, bearing, lidar, valid)
+            self._restart_observation(idx)
         false = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         agent_done = ~w.robot_active.unsqueeze(-1)
         out = self._observation()
@@ -158,6 +155,20 @@ class MultiRobotEnv(EnvBase):
         out["agents", "reached_goal"] = torch.zeros_like(agent_done)
         out["agents", "reward_terms"] = {n: torch.zeros(*self.batch_size, self.R, 1, device=self.device) for n in self._term_names}
         return out
+
+    def _restart_observation(self, idx: torch.Tensor) -> None:
+        w = self.world
+        dist, bearing = self.observer.polar(w.robot_pos[idx], w.robot_yaw[idx], w.goal_pos[idx])
+        valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
+        lidar = self._sense(w.lidar(idx), w.robot_active[idx])
+        self.observer.reset(idx, dist, bearing, lidar, valid)
+
+    def refresh(self) -> TensorDictBase:
+        """Restart every arena's observation history (and initial distances) from the world's
+        current state and return the observation, as a reset would. For scripted situations:
+        edit ``env.world`` tensors (poses, obstacles, goals) after a reset, then call this."""
+        self._restart_observation(torch.arange(self.batch_size[0], device=self.device))
+        return self._observation()
 
     @property
     def _term_names(self) -> list[str]:

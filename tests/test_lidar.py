@@ -1,0 +1,100 @@
+import math
+
+import pytest
+import torch
+
+from conftest import empty_env, place
+
+
+def scan(env, b=0, r=0):
+    return env.world.lidar()[b, r]
+
+
+def beam(deg):
+    return int(round(deg)) % 360
+
+
+def test_circle_at_known_distance_and_bearing():
+    env = empty_env()
+    place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)], circle=(2.5, 2.5, 0.3))
+    s = scan(env)
+    d, r = 1.5, 0.3
+    for deg in range(-11, 12):
+        a = math.radians(deg)
+        expected = d * math.cos(a) - math.sqrt(r * r - (d * math.sin(a)) ** 2)
+        assert s[beam(deg)].item() == pytest.approx(expected, abs=1e-4), deg
+    # just outside the circle's angular half-width asin(0.3 / 1.5) = 11.5 deg: the east wall,
+    # 4.1 m away, clipped to the 3.5 m range
+    assert s[beam(13)].item() == pytest.approx(3.5)
+    assert s[beam(60)].item() == pytest.approx(2.5 / math.sin(math.radians(60)), abs=1e-4)
+    assert s[beam(180)].item() == pytest.approx(1.0, abs=1e-5)  # west wall behind
+    assert s[beam(90)].item() == pytest.approx(2.5, abs=1e-5)  # north wall on the left
+
+
+def test_beams_rotate_with_the_robot():
+    env = empty_env()
+    place(env, robots=[(1.0, 1.0, math.pi / 2)], goals=[(4.5, 4.5)], circle=(1.0, 3.0, 0.5))
+    s = scan(env)
+    assert s[0].item() == pytest.approx(1.5, abs=1e-5)  # straight ahead is +y
+    assert s[beam(90)].item() == pytest.approx(1.0, abs=1e-5)  # left is -x: the west wall
+
+
+def test_axis_aligned_and_rotated_boxes():
+    env = empty_env()
+    place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)], box=(3.0, 2.5, 0.5, 0.5, 0.0))
+    s = scan(env)
+    for deg in range(-15, 16):
+        assert s[beam(deg)].item() == pytest.approx(1.5 / math.cos(math.radians(deg)), abs=1e-4)
+    place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)], box=(3.0, 2.5, 0.5, 0.5, math.pi / 4))
+    assert scan(env)[0].item() == pytest.approx(2.0 - 0.5 * math.sqrt(2), abs=1e-4)  # the corner
+
+
+def test_range_is_clipped_and_other_robots_are_seen():
+    env = empty_env(robots={"count": 2}, goals={"count": 2})
+    place(env, robots=[(0.5, 0.5, 0.0), (2.0, 0.5, math.pi)], goals=[(4.5, 4.5), (4.0, 4.5)])
+    s0, s1 = scan(env, r=0), scan(env, r=1)
+    assert s0[45].item() == pytest.approx(3.5)  # towards the far corner, 5.66 m away
+    assert s0[0].item() == pytest.approx(1.5 - 0.2, abs=1e-5)  # robot 1's body
+    assert s1[0].item() == pytest.approx(1.5 - 0.2, abs=1e-5)  # and robot 0's, seen back
+    assert s1[180].item() == pytest.approx(3.0, abs=1e-5)  # not its own body: the east wall
+
+
+def test_inactive_robot_is_invisible():
+    env = empty_env(robots={"count": 2}, goals={"count": 2})
+    place(env, robots=[(0.5, 0.5, 0.0)], goals=[(4.5, 4.5)])
+    env.world.robot_pos[0, 1] = torch.tensor([2.0, 0.5])  # an inactive slot right in front
+    assert scan(env)[0].item() == pytest.approx(3.5)  # the wall 4.5 m away, clipped
+
+
+def test_observation_pools_clamps_and_adds_noise():
+    env = empty_env(observation={"lidar_bins": 90})
+    obs = place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)], circle=(2.5, 2.5, 0.3))
+    raw = env.world.lidar()[0, 0]
+    lid = obs["agents", "observation", "lidar"][0, 0, 0]  # newest frame: [2, 90]
+    assert lid.shape == (2, 90)
+    assert torch.allclose(lid[0], raw.view(90, 4).amin(-1))
+    assert torch.all(lid[1] == 0)  # no derivative on the first frame
+    noisy = empty_env(lidar={"noise_std": 0.05})
+    o = place(noisy, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)])
+    l = o["agents", "observation", "lidar"][0, 0, 0, 0]
+    clean = noisy.world.lidar()[0, 0].clamp(0.12, 3.5)
+    err = (l - clean)
+    assert 0.03 < err.std().item() < 0.07
+    assert l.min().item() >= 0.12 and l.max().item() <= 3.5
+
+
+def test_compiled_lidar_matches_eager():
+    from mrta.envs.lidar import cast_rays
+
+    env = empty_env(num_envs=1)
+    from mrta.envs import make_env
+
+    full = make_env("full", num_envs=8)
+    full.set_seed(3)
+    full.reset()
+    w = full.world
+    eager = w.lidar()
+    compiled = torch.compile(cast_rays, dynamic=False)
+    w._cast_full = compiled
+    assert torch.allclose(w.lidar(), eager, atol=1e-4)
+    del env

@@ -1,0 +1,73 @@
+import math
+
+import pytest
+import torch
+
+from conftest import MAX, MID, empty_env, place, step
+
+
+def test_goal_features_in_robot_frame_and_derivatives():
+    env = empty_env(goals={"count": 2})
+    obs = place(env, robots=[(1.0, 1.0, 0.0)], goals=[(2.0, 1.0), (1.0, 3.0)])
+    g = obs["agents", "observation", "goals"][0, 0, 0]  # [4, G] newest frame
+    assert g[0, :2].tolist() == pytest.approx([1.0, 2.0])
+    assert g[1, :2].tolist() == pytest.approx([0.0, math.pi / 2])
+    assert g[2:, :2].abs().max().item() == 0.0
+    nxt = step(env, MAX, MID)
+    g = nxt["agents", "observation", "goals"][0, 0, 0]
+    assert g[0, 0].item() == pytest.approx(1.0 - 0.026, abs=1e-5)
+    assert g[2, 0].item() == pytest.approx(-0.26, abs=1e-4)  # d(distance)/dt
+    assert g[3, 0].item() == pytest.approx(0.0, abs=1e-4)
+    # the second goal drifts behind the left shoulder: positive bearing rate
+    expected = (math.atan2(2.0, -0.026) - math.pi / 2) / 0.1
+    assert g[3, 1].item() == pytest.approx(expected, abs=1e-3)
+    assert nxt["agents", "observation", "time"][0, 0, 0].item() == pytest.approx(0.1)
+
+
+def test_turning_changes_bearing_rate():
+    env = empty_env()
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(2.0, 1.0)])
+    g = step(env, MID, MAX)["agents", "observation", "goals"][0, 0, 0]
+    assert g[1, 0].item() == pytest.approx(-0.182, abs=1e-5)
+    assert g[3, 0].item() == pytest.approx(-1.82, abs=1e-4)
+
+
+def test_other_robots_view_and_masks():
+    env = empty_env(robots={"count": 3}, goals={"count": 2})
+    obs = place(env, robots=[(1.0, 1.0, 0.0), (4.0, 1.0, math.pi), (2.5, 4.0, 0.0)], goals=[(2.5, 1.0), (2.5, 2.5)])
+    o = obs["agents", "observation"]
+    goals, others = o["goals"][0, :, 0], o["others"][0, :, 0]  # [R, 4, G], [R, R-1, 4, G]
+    # robot 0 sees robots 1, 2, 3 in that order; robot 1 sees 2, 3, 0
+    assert torch.equal(others[0, 0], goals[1]) and torch.equal(others[0, 1], goals[2])
+    assert torch.equal(others[1, 2], goals[0])
+    assert o["other_mask"][0, 0].tolist() == [True, True, False]
+    assert o["other_mask"][0, 1].tolist() == [True, False, True]
+    assert others[0, 2].abs().sum() == 0  # slot 3 is inactive: zero
+    assert o["goal_mask"][0, 0].tolist() == [True, True, False, False]
+    assert goals[:, :, 2:].abs().sum() == 0  # inactive goals: zero
+    assert goals[3].abs().sum() == 0 and o["lidar"][0, 3].abs().sum() == 0  # inactive robot: zero
+    assert obs["agents", "active"][0, :, 0].tolist() == [True, True, True, False]
+
+
+def test_history_is_newest_first_and_starts_filled():
+    env = empty_env(observation={"history": 3})
+    obs = place(env, robots=[(1.0, 1.0, 0.0)], goals=[(3.0, 1.0)])
+    first = obs["agents", "observation", "goals"][0, 0]
+    assert torch.equal(first[0], first[1]) and torch.equal(first[1], first[2])
+    a = step(env, MAX, MID)["agents", "observation", "goals"][0, 0]
+    b = step(env, MAX, MID)["agents", "observation", "goals"][0, 0]
+    assert torch.equal(b[1], a[0]) and torch.equal(b[2], a[1])
+    assert b[0, 0, 0].item() == pytest.approx(2.0 - 0.052, abs=1e-5)
+    assert env.observation_spec["agents", "observation", "lidar"].shape[-3:] == (3, 2, 360)
+
+
+def test_paper_preset_shapes():
+    from mrta.envs import make_env
+
+    env = make_env("paper", num_envs=2)
+    o = env.observation_spec["agents", "observation"]
+    assert o["goals"].shape[-3:] == (75, 4, 4)
+    assert o["others"].shape[-4:] == (75, 3, 4, 4)
+    assert o["lidar"].shape[-3:] == (75, 2, 360)
+    assert o["time"].shape[-1:] == (1,)
+    assert "goal_claimed" not in o.keys()
