@@ -423,6 +423,8 @@ def _check_ranges(s: ScenarioSpec) -> None:
         need(s.episode.substeps >= 1, "episode.substeps", f"must be >= 1, got {s.episode.substeps}")
     need(s.spawn.attempts >= 1, "spawn.attempts", f"must be >= 1, got {s.spawn.attempts}")
     need(s.spawn.rounds >= 1, "spawn.rounds", f"must be >= 1, got {s.spawn.rounds}")
+    need(s.spawn.min_robot_goal_distance < 0.9 * s.arena.size * math.sqrt(2), "spawn.min_robot_goal_distance",
+         f"{s.spawn.min_robot_goal_distance} m cannot fit in a {s.arena.size} m arena")
     mx = s.spawn.max_robot_goal_distance
     if mx is not None:
         need(mx > s.spawn.min_robot_goal_distance, "spawn.max_robot_goal_distance",

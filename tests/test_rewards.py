@@ -1,0 +1,107 @@
+import math
+
+import pytest
+import torch
+
+from conftest import MAX, MID, empty_env, place, step
+from mrta.envs import ScenarioError, load_scenario, make_env
+from mrta.envs.rewards import RewardInputs, distance_term, heading_term, obstacle_term, others_term, progress_term, time_term
+
+
+def inputs(**kw):
+    """One environment, two robots, two goals; robot 0 targets goal 0."""
+    base = dict(
+        dist=torch.tensor([[[1.0, 3.0], [1.0, 2.0]]]),
+        bearing=torch.tensor([[[math.pi / 3, 0.0], [0.0, 0.0]]]),
+        dist0=torch.tensor([[[2.0, 3.0], [2.0, 2.5]]]),
+        prev_dist=torch.tensor([[[1.1, 3.0], [1.0, 2.0]]]),
+        target=torch.tensor([[0, 0]]),
+        has_target=torch.tensor([[True, True]]),
+        lidar_min=torch.tensor([[1.0, 0.1]]),
+        robot_active=torch.tensor([[True, True]]),
+        time=torch.tensor([60.0]),
+        t_max=torch.tensor([120.0]),
+        control_period=0.1,
+    )
+    base.update(kw)
+    return RewardInputs(**base)
+
+
+def test_eq4_distance():
+    assert distance_term(inputs())[0, 0].item() == pytest.approx(7 * 0.05**0.5)
+
+
+def test_eq5_heading():
+    assert heading_term(inputs())[0, 0].item() == pytest.approx(0.5)
+
+
+def test_eq6_obstacle():
+    r = obstacle_term(inputs())[0]
+    assert r.tolist() == pytest.approx([0.76, 2.46 * -1 + 0.76])
+    assert obstacle_term(inputs(), clip_max=0.0)[0, 0].item() == 0.0
+
+
+def test_eq7_others():
+    # robot 1 (the only other) is 1.0 from robot 0's target now, 2.0 at the start
+    assert others_term(inputs())[0, 0].item() == pytest.approx(0.5 * math.log10(0.5))
+    tiny = inputs(dist=torch.tensor([[[1.0, 3.0], [1e-9, 2.0]]]))
+    assert others_term(tiny)[0, 0].item() == pytest.approx(0.5 * math.log10(0.5e-9), abs=1e-4)
+    assert others_term(tiny, floor=-2.0)[0, 0].item() == -2.0
+    alone = inputs(robot_active=torch.tensor([[True, False]]))
+    assert others_term(alone)[0, 0].item() == 0.0
+
+
+def test_eq8_time_both_readings():
+    assert time_term(inputs())[0, 0].item() == pytest.approx(-0.5)
+    assert time_term(inputs(), mode="printed")[0, 0].item() == 0.0
+
+
+def test_progress():
+    assert progress_term(inputs())[0, 0].item() == pytest.approx(1.0)
+
+
+def test_parts_sum_to_reward_and_weights_apply():
+    env = make_env("full", num_envs=4, reward={"terms": {"distance": {"weight": 2.0}, "obstacle": {"weight": 0.5}}})
+    env.set_seed(1)
+    td = env.rollout(30, break_when_any_done=False)
+    parts = td["next", "agents", "reward_terms"]
+    total = sum(parts[k] for k in parts.keys())
+    assert torch.allclose(total, td["next", "agents", "reward"], atol=1e-5)
+    assert set(parts.keys()) == {"distance", "obstacle", "goal", "occupied_goal", "collision"}
+
+
+def test_motion_reward_matches_terms_by_hand():
+    env = empty_env(reward={"terms": {"distance": {"weight": 1.0}, "heading": {"weight": 2.0}, "time": {"weight": 3.0}}})
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(3.0, 1.0)])
+    r = step(env, MAX, MID)["agents", "reward"][0, 0, 0].item()
+    d = 2.0 - 0.026
+    assert r == pytest.approx(7 * 0.05 ** (d / 2.0) + 2.0 * 1.0 + 3.0 * -(0.1 / 60.0), abs=1e-5)
+
+
+def test_custom_term_by_dotted_path(tmp_path, monkeypatch):
+    (tmp_path / "myshaping.py").write_text(
+        "import torch\n"
+        "def alive(x, *, bonus=1.0):\n"
+        "    return torch.full_like(x.time.unsqueeze(-1).expand_as(x.robot_active), bonus, dtype=torch.float32)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = empty_env(reward={"terms": {"myshaping:alive": {"weight": 1.0, "bonus": 0.25}}})
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(3.0, 1.0)])
+    nxt = step(env)
+    assert nxt["agents", "reward"][0, 0, 0].item() == 0.25
+    assert nxt["agents", "reward_terms", "myshaping:alive"][0, 0, 0].item() == 0.25
+
+
+@pytest.mark.parametrize(
+    "terms, match",
+    [
+        ({"nope": {"weight": 1.0}}, "unknown reward term"),
+        ({"distance": {"weight": 1.0, "scael": 2}}, r"reward.terms.distance.scael"),
+        ({"distance": {"scale": 2}}, r"reward.terms.distance.weight"),
+        ({"distance": {"weight": "high"}}, r"weight must be a number"),
+        ({"nomodule_xyz:fn": {"weight": 1.0}}, "cannot import"),
+    ],
+)
+def test_bad_reward_config(terms, match):
+    with pytest.raises(ScenarioError, match=match):
+        make_env(load_scenario("single", reward={"terms": terms}))
