@@ -43,7 +43,7 @@ lidar:
   noise_std: 0.0                # Gaussian noise on each reading (m)
 observation:
   history: 1                    # frames stacked (paper preset: 75)
-  lidar_bins: 360               # readings after min-pooling adjacent beams
+  lidar_bins: null              # readings after min-pooling adjacent beams (null: one per beam)
   claimed_flags: true           # per-goal "claimed" flag (not in the paper)
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)

@@ -117,8 +117,9 @@ class MultiRobotEnv(EnvBase):
         collision rule, reward weights) may change. ``stage_id`` is reported in every step.
         """
         spec = stage if isinstance(stage, ScenarioSpec) else load_scenario(self.spec, **stage)
+        weights = self.rewards.stage_weights(spec.reward)
         self.world.set_stage(spec, stage_id)
-        self.rewards.set_pending(spec.reward)
+        self.rewards.pending = weights
 
     @property
     def stage(self) -> int:

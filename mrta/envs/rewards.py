@@ -173,14 +173,15 @@ class RewardFunction:
                 raise ScenarioError(f"reward.terms.{name}.weight must be a number, got {w!r}")
         return torch.tensor([float(cfg.terms[n]["weight"]) for n in self.names])
 
-    def set_pending(self, cfg: Reward) -> None:
-        """Weights (and event rewards) that environments take at their next reset."""
+    def stage_weights(self, cfg: Reward) -> Tensor:
+        """Validated weights of a stage's reward config (only the weights may change)."""
+        weights = self._weights(cfg)
         for i, name in enumerate(self.names):
             if {k: v for k, v in cfg.terms[name].items() if k != "weight"} != self.params[i]:
                 raise ScenarioError(f"reward.terms.{name}: only the weight may change between stages")
         if {"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision} != self.event:
             raise ScenarioError("reward.goal/occupied_goal/collision cannot change between stages")
-        self.pending = self._weights(cfg).to(self.weights.device)
+        return weights.to(self.weights.device)
 
     def reset(self, idx: Tensor) -> None:
         self.weights[idx] = self.pending

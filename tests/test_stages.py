@@ -1,0 +1,50 @@
+import pytest
+import torch
+from tensordict import TensorDict
+
+from mrta.envs import ScenarioError, make_env
+
+
+def make():
+    env = make_env("full", num_envs=4)
+    env.set_seed(0)
+    env.reset()
+    return env
+
+
+def test_stage_takes_effect_at_each_arenas_next_reset():
+    env = make()
+    env.set_stage({"robots": {"count": 2}, "goals": {"count": 2}, "episode": {"t_max": 30.0}}, stage_id=3)
+    assert env.stage == 3
+    td = env.rand_step(env.reset(TensorDict({"_reset": torch.tensor([[True], [False], [True], [False]])}, [4])))
+    assert td["stage_id"][:, 0].tolist() == [3, 0, 3, 0]
+    assert env.world.robot_active.sum(-1).tolist() == [2, 4, 2, 4]
+    assert env.world.t_max.tolist() == [30.0, 120.0, 30.0, 120.0]
+    env.reset()
+    assert env.world.robot_active.sum(-1).tolist() == [2, 2, 2, 2]
+    assert (env.world.stage_id == 3).all()
+
+
+def test_stage_reward_weights_apply_per_arena():
+    env = make()
+    terms = {k: {"weight": 0.0} for k in ("distance", "heading", "obstacle", "others", "time")}
+    env.set_stage({"reward": {"terms": terms}}, stage_id=1)
+    env.reset(TensorDict({"_reset": torch.tensor([[True], [False], [False], [False]])}, [4]))
+    td = env.rand_step(env.rand_action())
+    motion = td["next", "agents", "reward"][..., 0] - td["next", "agents", "reward_terms", "collision"][..., 0]
+    assert motion[0].abs().sum() == 0 and motion[1:].abs().sum() > 0
+
+
+@pytest.mark.parametrize(
+    "stage, match",
+    [
+        ({"static_obstacles": {"circles": 8, "boxes": 0}}, "exceeds the environment's 6 slots"),
+        ({"lidar": {"beams": 180}}, "lidar cannot change"),
+        ({"robots": {"slots": 3, "count": 3}}, "robots.slots cannot change"),
+        ({"reward": {"terms": {"distance": {"weight": 1.0}}}}, "same terms"),
+        ({"robots": {"count": 7}}, r"robots.count must be in"),
+    ],
+)
+def test_bad_stages_are_rejected(stage, match):
+    with pytest.raises(ScenarioError, match=match):
+        make().set_stage(stage, stage_id=1)
