@@ -49,6 +49,9 @@ class StepEvents:
 class World:
     """State and physics of ``B`` independent arenas."""
 
+    LAYOUT_TRIES = 8
+    """Layouts drawn for an arena whose robots cannot be placed before giving up."""
+
     def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
         self.spec = spec
         self.B = num_envs
@@ -140,11 +143,24 @@ class World:
             relayout = done_eps >= st.goals.resample_every
         relayout = relayout | new_stage | ~self.has_layout[idx]
         self.episodes_since_layout[idx] = torch.where(relayout, 0, done_eps)
-        lay = idx[relayout]
-        if lay.numel():
-            self._spawn_layout(lay, st)
-            self.has_layout[lay] = True
-        self._spawn_episode(idx, st)
+        # An unlucky layout can leave no room for the robots: draw those arenas' layout again.
+        todo, lay = idx, idx[relayout]
+        self._failed = None
+        for _ in range(self.LAYOUT_TRIES):
+            ok_layout = self._spawn_layout(lay, st) if lay.numel() else None
+            ok = self._spawn_episode(todo, st)
+            if ok_layout is not None:
+                ok &= ~torch.isin(todo, lay[~ok_layout])
+            todo = lay = todo[~ok]
+            if todo.numel() == 0:
+                break
+        else:
+            raise SpawnError(
+                f"could not place {self._failed} in {todo.numel()} of {idx.numel()} arenas in {self.LAYOUT_TRIES} layouts of "
+                f"{st.spawn.rounds}x{st.spawn.attempts} candidates per entity: the arena is too crowded for "
+                f"the requested counts, sizes and clearances (spawn.*, static_obstacles.*, arena.size)"
+            )
+        self.has_layout[idx] = True
         self.time[idx] = 0.0
         self.last_success[idx] = False
 
@@ -156,11 +172,12 @@ class World:
     def _rand(self, *shape: int) -> Tensor:
         return torch.rand(*shape, generator=self.generator, device=self.device)
 
-    def _place(self, idx: Tensor, radius: Tensor, what: str, gap_fn) -> Tensor:
+    def _place(self, idx: Tensor, radius: Tensor, gap_fn) -> tuple[Tensor, Tensor]:
         """Rejection-sample one point per environment in ``idx`` with ``gap_fn(p) >= 0``.
 
         ``radius`` ``[n]`` keeps the point that far from the walls; ``gap_fn`` maps candidates
-        ``[n, A, 2]`` (and the row indices they belong to) to a slack ``[n, A]``.
+        ``[m, A, 2]`` and the rows ``[m]`` they belong to, to a slack ``[m, A]``. Returns the
+        points ``[n, 2]`` and ``[n]`` whether each one was found (else: the last candidate).
         """
         sp = self.spec.spawn
         n = idx.numel()
@@ -172,19 +189,24 @@ class World:
             ok = gap_fn(cand, todo) >= 0
             first = ok.float().argmax(dim=1)
             found = ok.any(dim=1)
-            out[todo[found]] = cand[found, first[found]]
+            out[todo] = cand[torch.arange(todo.numel(), device=self.device), first]
             todo = todo[~found]
             if todo.numel() == 0:
-                return out
-        raise SpawnError(
-            f"could not place {what} in {todo.numel()} of {n} arenas after "
-            f"{sp.rounds}x{sp.attempts} candidates: the arena is too crowded for the requested "
-            f"counts, sizes and clearances (spawn.*, static_obstacles.*, arena.size)"
-        )
+                break
+        placed = torch.ones(n, dtype=torch.bool, device=self.device)
+        placed[todo] = False
+        return out, placed
 
-    def _spawn_layout(self, idx: Tensor, st: ScenarioSpec) -> None:
-        """Static obstacles and goals for the environments ``idx``."""
+    def _note(self, found: Tensor, what: str) -> Tensor:
+        """Remember the first entity that did not fit, for the error message."""
+        if self._failed is None and not bool(found.all()):
+            self._failed = what
+        return found
+
+    def _spawn_layout(self, idx: Tensor, st: ScenarioSpec) -> Tensor:
+        """Static obstacles and goals for the environments ``idx``; ``[n]`` whether all fit."""
         n, dev = idx.numel(), self.device
+        ok = torch.ones(n, dtype=torch.bool, device=dev)
         so, sp, gap = st.static_obstacles, st.spawn, st.spawn.obstacle_gap
         r = st.robots.radius
         # sizes first (slots beyond the stage's count are inactive)
@@ -208,17 +230,19 @@ class World:
             if rows.numel() == 0:
                 continue
             bound = half[rows, j].norm(dim=-1)
-            p = self._place(
-                idx[rows], bound + gap, f"rectangle {j}", lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap
+            p, found = self._place(
+                idx[rows], bound + gap, lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap
             )
             bpos[rows, j], bplaced[rows, j] = p, True
+            ok[rows] &= self._note(found, f"rectangle {j}")
         for j in range(self.C):
             rows = cact[:, j].nonzero().squeeze(-1)
             if rows.numel() == 0:
                 continue
             rad = crad[rows, j]
-            p = self._place(idx[rows], rad + gap, f"cylinder {j}", lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap)
+            p, found = self._place(idx[rows], rad + gap, lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap)
             cpos[rows, j], cplaced[rows, j] = p, True
+            ok[rows] &= self._note(found, f"cylinder {j}")
 
         gact = torch.arange(self.G, device=dev).expand(n, -1) < st.goals.count
         gpos = torch.zeros(n, self.G, 2, device=dev)
@@ -235,8 +259,9 @@ class World:
                 gg = masked_min(circle_sdf(c, gpos[rr], torch.zeros(t.numel(), self.G, device=dev))[0], gplaced[rr].unsqueeze(1))
                 return torch.minimum(g, gg - (2 * r + sp.goal_clearance))
 
-            gpos[rows, j] = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), f"goal {j}", goal_gap)
+            gpos[rows, j], found = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), goal_gap)
             gplaced[rows, j] = True
+            ok[rows] &= self._note(found, f"goal {j}")
 
         far = torch.full((), -100.0, device=dev)  # inactive shapes are parked far outside
         self.box_pos[idx] = torch.where(bact.unsqueeze(-1), bpos, far)
@@ -245,6 +270,7 @@ class World:
         self.circ_r[idx], self.circ_active[idx] = crad, cact
         self.goal_pos[idx] = torch.where(gact.unsqueeze(-1), gpos, far)
         self.goal_active[idx] = gact
+        return ok
 
     def _static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
         """Free distance ``[n, A]`` from points to static obstacles and walls in environments ``envs``."""
@@ -252,22 +278,23 @@ class World:
         g_circ = masked_min(circle_sdf(p, self.circ_pos[envs], self.circ_r[envs])[0], self.circ_active[envs].unsqueeze(1))
         return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, self.arena_size[envs]))
 
-    def _spawn_episode(self, idx: Tensor, st: ScenarioSpec) -> None:
-        """Moving obstacles and robots for the environments ``idx`` (layout already in place)."""
+    def _spawn_episode(self, idx: Tensor, st: ScenarioSpec) -> Tensor:
+        """Moving obstacles and robots for the environments ``idx`` (layout in place); ``[n]`` whether all fit."""
         n, dev, sp = idx.numel(), self.device, st.spawn
+        ok = torch.ones(n, dtype=torch.bool, device=dev)
         r, mo = st.robots.radius, st.moving_obstacles
         mact = torch.arange(self.M, device=dev).expand(n, -1) < mo.count
         mpos = torch.full((n, self.M, 2), -100.0, device=dev)
         for j in range(mo.count):
-            p = self._place(
-                idx, torch.full((n,), mo.radius + 0.05, device=dev), f"moving obstacle {j}",
+            mpos[:, j], found = self._place(
+                idx, torch.full((n,), mo.radius + 0.05, device=dev),
                 lambda c, t: torch.minimum(
                     self._static_gap(c, idx[t]) - (mo.radius + 0.05),
                     masked_min(circle_sdf(c, mpos[t], torch.full((t.numel(), self.M), mo.radius, device=dev))[0],
                                mact[t].unsqueeze(1) & (torch.arange(self.M, device=dev) < j)) - mo.radius - 0.05,
                 ),
             )
-            mpos[:, j] = p
+            ok &= self._note(found, f"moving obstacle {j}")
         heading = self._rand(n, self.M) * 2 * math.pi
         self.mov_pos[idx] = mpos
         self.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * mo.speed * mact.unsqueeze(-1)
@@ -292,13 +319,15 @@ class World:
                     g = torch.minimum(g, sp.max_robot_goal_distance - masked_min(dg, gact[t].unsqueeze(1)))
                 return g
 
-            rpos[:, j] = self._place(idx, torch.full((n,), r + sp.robot_clearance, device=dev), f"robot {j}", robot_gap)
+            rpos[:, j], found = self._place(idx, torch.full((n,), r + sp.robot_clearance, device=dev), robot_gap)
+            ok &= self._note(found, f"robot {j}")
         self.robot_pos[idx] = rpos
         self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
         self.robot_active[idx] = ract
         self.robot_done[idx] = False
         self.robot_cmd[idx] = 0.0
         self.goal_owner[idx] = -1
+        return ok
 
     # -- stepping ------------------------------------------------------------------------------
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
