@@ -84,17 +84,13 @@ def test_observation_pools_clamps_and_adds_noise():
 
 
 def test_compiled_lidar_matches_eager():
-    from mrta.envs.lidar import cast_rays
-
-    env = empty_env(num_envs=1)
     from mrta.envs import make_env
+    from mrta.envs.lidar import beam_kernel
 
     full = make_env("full", num_envs=8)
     full.set_seed(3)
     full.reset()
     w = full.world
     eager = w.lidar()
-    compiled = torch.compile(cast_rays, dynamic=False)
-    w._cast_full = compiled
+    w._kernel = torch.compile(beam_kernel, dynamic=False)
     assert torch.allclose(w.lidar(), eager, atol=1e-4)
-    del env

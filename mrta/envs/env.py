@@ -176,11 +176,12 @@ class MultiRobotEnv(EnvBase):
         return [*self.rewards.names, *EVENT_TERMS]
 
     def _sense(self, ranges: torch.Tensor, robot_active: torch.Tensor) -> torch.Tensor:
+        """Readings with the configured Gaussian noise, still within the sensor's range."""
         lid = self.spec.lidar
-        if lid.noise_std > 0:
-            ranges = ranges + lid.noise_std * torch.randn(ranges.shape, generator=self.world.generator, device=self.device)
-        ranges = ranges.clamp(lid.range_min, lid.range_max)
-        return torch.where(robot_active.unsqueeze(-1), ranges, 0.0)
+        if lid.noise_std == 0:
+            return ranges
+        noise = lid.noise_std * torch.randn(ranges.shape, generator=self.world.generator, device=self.device)
+        return torch.where(robot_active.unsqueeze(-1), (ranges + noise).clamp(lid.range_min, lid.range_max), 0.0)
 
     def _check_action(self, index: torch.Tensor, key: str) -> torch.Tensor:
         if index.dtype.is_floating_point or index.dtype == torch.bool:

@@ -1,11 +1,12 @@
 """Vectorized 2-D lidar: exact ray casting against circles, oriented boxes and the arena walls.
 
-Each shape is moved into the robot frame once per robot-shape pair, so the per-beam work is
-a few multiply-adds with fixed beam directions and one square root. The loop over shapes is
-a Python loop on purpose: every iteration works on ``[B, R, N]`` tensors and folds into a
-running minimum, so ``torch.compile`` fuses the whole cast into one kernel and no
-``[B, R, K, N]`` temporary ever reaches memory (measured 1.5-2x faster than the broadcast
-form on the 2-core CPU, see ``benchmarks/RESULTS.md``).
+Two phases. ``pair_terms`` moves every shape into every robot's frame once per robot-shape
+pair (``[B, R, K]`` work, sines and cosines included). ``beam_kernel`` then only multiplies
+fixed beam directions by those numbers: a few multiply-adds and one square root per beam and
+shape. Its loop over shapes is a Python loop on purpose: every iteration works on ``[B, R, N]``
+tensors and folds into a running minimum, so ``torch.compile`` fuses the whole kernel and no
+``[B, R, K, N]`` temporary reaches memory. Keeping the pair terms out of the compiled kernel
+stops inductor from re-evaluating their trigonometry for every beam.
 """
 
 from __future__ import annotations
@@ -28,6 +29,82 @@ def _safe(x: Tensor) -> Tensor:
     return torch.where(x.abs() < _EPS, _EPS, x)
 
 
+def pair_terms(
+    origin: Tensor,
+    yaw: Tensor,
+    circle_center: Tensor,
+    circle_radius: Tensor,
+    box_center: Tensor,
+    box_yaw: Tensor,
+) -> tuple[Tensor, ...]:
+    """Per robot-shape quantities: circle centres in the robot frame and ``|c|^2 - r^2``
+    (``[B, R, K]``), the robot in each box frame and the beam rotation into it (``[B, R, S]``)."""
+    cy, sy = torch.cos(yaw).unsqueeze(-1), torch.sin(yaw).unsqueeze(-1)
+    d = circle_center.unsqueeze(1) - origin.unsqueeze(2)  # [B, R, K, 2]
+    cx = d[..., 0] * cy + d[..., 1] * sy
+    cyr = d[..., 1] * cy - d[..., 0] * sy
+    q = cx * cx + cyr * cyr - circle_radius.square().unsqueeze(1)
+    ob = origin.unsqueeze(2) - box_center.unsqueeze(1)  # [B, R, S, 2]
+    cb, sb = torch.cos(box_yaw).unsqueeze(1), torch.sin(box_yaw).unsqueeze(1)
+    ox = ob[..., 0] * cb + ob[..., 1] * sb
+    oy = ob[..., 1] * cb - ob[..., 0] * sb
+    rel = yaw.unsqueeze(-1) - box_yaw.unsqueeze(1)
+    return cy, sy, cx, cyr, q, ox, oy, torch.cos(rel), torch.sin(rel)
+
+
+def beam_kernel(
+    origin: Tensor,
+    cy: Tensor,
+    sy: Tensor,
+    cx: Tensor,
+    cyr: Tensor,
+    q: Tensor,
+    circle_visible: Tensor,
+    ox: Tensor,
+    oy: Tensor,
+    rel_cos: Tensor,
+    rel_sin: Tensor,
+    box_half: Tensor,
+    box_visible: Tensor,
+    robot_active: Tensor,
+    arena_size: Tensor,
+    beam_cos: Tensor,
+    beam_sin: Tensor,
+    range_min: float,
+    range_max: float,
+) -> Tensor:
+    """Ranges ``[B, R, N]`` from the pair terms; see ``cast_rays`` for the meaning."""
+    px, py = origin[..., 0:1], origin[..., 1:2]
+    out = torch.full_like(px.expand(-1, -1, beam_cos.shape[0]), range_max)
+    for k in range(cx.shape[2]):
+        b = cx[:, :, k : k + 1] * beam_cos + cyr[:, :, k : k + 1] * beam_sin  # centre on the beam
+        qk = q[:, :, k : k + 1]
+        disc = b * b - qk
+        inside = qk < 0
+        hit = circle_visible[:, :, k : k + 1] & (((disc >= 0) & (b > 0)) | inside)
+        t = torch.where(inside, 0.0, b - disc.clamp_min(0).sqrt())
+        out = torch.where(hit, torch.minimum(out, t), out)
+    for s in range(ox.shape[2]):
+        c, sn = rel_cos[:, :, s : s + 1], rel_sin[:, :, s : s + 1]
+        ix = 1.0 / _safe(c * beam_cos - sn * beam_sin)  # beam direction in the box frame
+        iy = 1.0 / _safe(sn * beam_cos + c * beam_sin)
+        o_x, o_y = ox[:, :, s : s + 1], oy[:, :, s : s + 1]
+        hx, hy = box_half[:, None, s, 0:1], box_half[:, None, s, 1:2]
+        tx1, tx2 = (-hx - o_x) * ix, (hx - o_x) * ix
+        ty1, ty2 = (-hy - o_y) * iy, (hy - o_y) * iy
+        t_near = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp_min(0)
+        t_far = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
+        hit = box_visible[:, None, s : s + 1] & (t_far >= t_near)
+        out = torch.where(hit, torch.minimum(out, t_near), out)
+    wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame
+    wy = sy * beam_cos + cy * beam_sin
+    side = arena_size.view(-1, 1, 1)
+    t_wx = (torch.where(wx > 0, side - px, -px) / _safe(wx)).abs()
+    t_wy = (torch.where(wy > 0, side - py, -py) / _safe(wy)).abs()
+    out = torch.minimum(out, torch.minimum(t_wx, t_wy)).clamp(range_min, range_max)
+    return torch.where(robot_active.unsqueeze(-1), out, 0.0)
+
+
 def cast_rays(
     origin: Tensor,
     yaw: Tensor,
@@ -38,10 +115,13 @@ def cast_rays(
     box_half: Tensor,
     box_yaw: Tensor,
     box_visible: Tensor,
+    robot_active: Tensor,
     arena_size: Tensor,
     beam_cos: Tensor,
     beam_sin: Tensor,
+    range_min: float,
     range_max: float,
+    kernel=beam_kernel,
 ) -> Tensor:
     """Distance along every beam of every robot to the nearest surface.
 
@@ -54,51 +134,18 @@ def cast_rays(
             itself and for inactive slots).
         box_center, box_half, box_yaw: ``[B, S, 2]``, ``[B, S, 2]``, ``[B, S]`` oriented boxes.
         box_visible: ``[B, S]`` active boxes.
+        robot_active: ``[B, R]``; inactive robots read all zeros.
         arena_size: ``[B]`` side ``L`` of the square arena ``[0, L]^2``; its walls bound every beam.
         beam_cos, beam_sin: ``[N]`` beam directions in the robot frame.
-        range_max: readings are clipped to this range.
+        range_min, range_max: readings are clipped to this range (0 inside a shape reads ``range_min``).
+        kernel: ``beam_kernel`` or its compiled version.
 
     Returns:
-        ``[B, R, N]`` distances in ``[0, range_max]``; 0 when the origin is inside a shape.
+        ``[B, R, N]`` distances.
     """
-    cy, sy = torch.cos(yaw).unsqueeze(-1), torch.sin(yaw).unsqueeze(-1)  # [B, R, 1]
-    px, py = origin[..., 0:1], origin[..., 1:2]
-    out = torch.full_like(px.expand(-1, -1, beam_cos.shape[0]), range_max)
-
-    for k in range(circle_center.shape[1]):
-        dx = circle_center[:, None, k, 0:1] - px
-        dy = circle_center[:, None, k, 1:2] - py
-        cx, cyr = dx * cy + dy * sy, dy * cy - dx * sy  # centre in the robot frame, [B, R, 1]
-        c2 = cx * cx + cyr * cyr
-        r2 = circle_radius[:, None, k : k + 1].square()
-        b = cx * beam_cos + cyr * beam_sin  # projection of the centre on each beam
-        disc = b * b - c2 + r2
-        inside = c2 < r2
-        hit = circle_visible[:, :, k : k + 1] & (((disc >= 0) & (b > 0)) | inside)
-        t = torch.where(inside, 0.0, b - disc.clamp_min(0).sqrt())
-        out = torch.where(hit, torch.minimum(out, t), out)
-
-    for s in range(box_center.shape[1]):
-        ox0 = px - box_center[:, None, s, 0:1]
-        oy0 = py - box_center[:, None, s, 1:2]
-        yb = box_yaw[:, None, s : s + 1]
-        cb, sb = torch.cos(yb), torch.sin(yb)
-        ox, oy = ox0 * cb + oy0 * sb, oy0 * cb - ox0 * sb  # origin in the box frame
-        rel = yaw.unsqueeze(-1) - yb
-        cr, sr = torch.cos(rel), torch.sin(rel)
-        ix = 1.0 / _safe(cr * beam_cos - sr * beam_sin)  # beam direction in the box frame
-        iy = 1.0 / _safe(sr * beam_cos + cr * beam_sin)
-        hx, hy = box_half[:, None, s, 0:1], box_half[:, None, s, 1:2]
-        tx1, tx2 = (-hx - ox) * ix, (hx - ox) * ix
-        ty1, ty2 = (-hy - oy) * iy, (hy - oy) * iy
-        t_near = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp_min(0)
-        t_far = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
-        hit = box_visible[:, None, s : s + 1] & (t_far >= t_near)
-        out = torch.where(hit, torch.minimum(out, t_near), out)
-
-    wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame, [B, R, N]
-    wy = sy * beam_cos + cy * beam_sin
-    side = arena_size.view(-1, 1, 1)
-    t_wx = (torch.where(wx > 0, side - px, -px) / _safe(wx)).abs()
-    t_wy = (torch.where(wy > 0, side - py, -py) / _safe(wy)).abs()
-    return torch.minimum(out, torch.minimum(t_wx, t_wy)).clamp(0.0, range_max)
+    terms = pair_terms(origin, yaw, circle_center, circle_radius, box_center, box_yaw)
+    cy, sy, cx, cyr, q, ox, oy, rc, rs = terms
+    return kernel(
+        origin, cy, sy, cx, cyr, q, circle_visible, ox, oy, rc, rs, box_half, box_visible,
+        robot_active, arena_size, beam_cos, beam_sin, range_min, range_max,
+    )

@@ -49,6 +49,8 @@ class Observer:
 
     def pool(self, ranges: Tensor) -> Tensor:
         B, R, N = ranges.shape
+        if N == self.bins:
+            return ranges
         return ranges.view(B, R, self.bins, N // self.bins).amin(-1)
 
     def reset(self, idx: Tensor, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:

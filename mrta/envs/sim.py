@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from mrta.envs.geometry import box_sdf, circle_sdf, masked_min, wall_gap
-from mrta.envs.lidar import beam_angles, cast_rays
+from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
 from mrta.envs.scenario import ScenarioError, ScenarioSpec
 
 
@@ -92,7 +92,7 @@ class World:
         # lidar
         ang = beam_angles(spec.lidar.beams, device=dev)
         self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
-        self._cast_full = torch.compile(cast_rays, dynamic=False) if spec.sim.compile else cast_rays
+        self._kernel = torch.compile(beam_kernel, dynamic=False) if spec.sim.compile else beam_kernel
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
 
     # -- stages --------------------------------------------------------------------------------
@@ -442,19 +442,19 @@ class World:
 
     # -- sensing -------------------------------------------------------------------------------
     def lidar(self, envs: Tensor | None = None) -> Tensor:
-        """Noise-free ranges ``[b, R, beams]`` for all environments or those in ``envs``."""
-        cast = self._cast_full
+        """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
+        robots), for all environments or those in ``envs``."""
         sel = slice(None) if envs is None else envs
-        if envs is not None:
-            cast = cast_rays  # a subset has a new shape: eager, no recompilation
+        kernel = self._kernel if envs is None else beam_kernel  # a subset is a new shape: eager
         rp, ract = self.robot_pos[sel], self.robot_active[sel]
         centers = torch.cat((self.circ_pos[sel], self.mov_pos[sel], rp), dim=1)
-        radii = torch.cat((self.circ_r[sel], self.mov_r[sel], torch.full_like(ract, self.spec.robots.radius, dtype=torch.float32)), 1)
+        radii = torch.cat((self.circ_r[sel], self.mov_r[sel], torch.full_like(rp[..., 0], self.spec.robots.radius)), 1)
         vis_shape = torch.cat((self.circ_active[sel], self.mov_active[sel], ract), dim=1)  # [b, K]
         visible = vis_shape.unsqueeze(1).expand(-1, self.R, -1).clone()
         visible[:, :, -self.R :] &= ~self._eye
-        return cast(
+        lid = self.spec.lidar
+        return cast_rays(
             rp, self.robot_yaw[sel], centers, radii, visible,
-            self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel],
-            self.arena_size[sel], self.beam_cos, self.beam_sin, self.spec.lidar.range_max,
+            self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel], ract,
+            self.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
         )
