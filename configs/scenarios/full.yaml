@@ -28,7 +28,7 @@ moving_obstacles:
   motion: bounce                # bounce (reflect off walls and obstacles) | waypoints
 spawn:
   obstacle_gap: 0.45            # free gap between obstacles and to walls (m); > robot diameter keeps passages
-  robot_clearance: 0.3          # free gap around a spawned robot (m)
+  robot_clearance: 0.15         # free gap around a spawned robot (m)
   goal_clearance: 0.1           # free gap around a robot parked on a goal (m)
   min_robot_goal_distance: 1.0  # no goal closer than this to a spawned robot (m)
   moving_clearance: 0.6         # moving obstacles start this far from robots (m)

@@ -95,7 +95,7 @@ class MovingObstacles:
 class Spawn:
     obstacle_gap: float = 0.45
     """Minimum free gap between obstacles and from obstacles to walls (m), so robots can pass."""
-    robot_clearance: float = 0.3
+    robot_clearance: float = 0.15
     """Minimum free gap around a spawned robot to any obstacle, wall or robot (m)."""
     goal_clearance: float = 0.1
     """Minimum free gap between a parked robot on a goal and any obstacle or wall (m)."""

@@ -302,25 +302,8 @@ class World:
         self.mov_target[idx] = self._uniform(n, self.M, torch.full((n,), 0.5, device=dev), self.arena_size[idx] - 0.5)
 
         ract = torch.arange(self.R, device=dev).expand(n, -1) < st.robots.count
-        rpos = torch.full((n, self.R, 2), -100.0, device=dev)
-        goals, gact = self.goal_pos[idx], self.goal_active[idx]
-        for j in range(st.robots.count):
-
-            def robot_gap(c: Tensor, t: Tensor, j: int = j) -> Tensor:
-                e = idx[t]
-                g = self._static_gap(c, e) - (r + sp.robot_clearance)
-                prev = masked_min((c.unsqueeze(2) - rpos[t].unsqueeze(1)).norm(dim=-1), (torch.arange(self.R, device=dev) < j).view(1, 1, -1))
-                g = torch.minimum(g, prev - (2 * r + sp.robot_clearance))
-                dm = masked_min(circle_sdf(c, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
-                g = torch.minimum(g, dm - (r + sp.moving_clearance))
-                dg = (c.unsqueeze(2) - goals[t].unsqueeze(1)).norm(dim=-1)  # [n, A, G]
-                g = torch.minimum(g, masked_min(dg, gact[t].unsqueeze(1)) - sp.min_robot_goal_distance)
-                if sp.max_robot_goal_distance is not None:
-                    g = torch.minimum(g, sp.max_robot_goal_distance - masked_min(dg, gact[t].unsqueeze(1)))
-                return g
-
-            rpos[:, j], found = self._place(idx, torch.full((n,), r + sp.robot_clearance, device=dev), robot_gap)
-            ok &= self._note(found, f"robot {j}")
+        rpos, found = self._spawn_robots(idx, st)
+        ok &= self._note(found, "the robots")
         self.robot_pos[idx] = rpos
         self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
         self.robot_active[idx] = ract
@@ -328,6 +311,49 @@ class World:
         self.robot_cmd[idx] = 0.0
         self.goal_owner[idx] = -1
         return ok
+
+    def _spawn_robots(self, idx: Tensor, st: ScenarioSpec) -> tuple[Tensor, Tensor]:
+        """Robot positions ``[n, R, 2]`` (inactive slots far outside) and ``[n]`` whether all fit.
+
+        Every robot draws its candidates at once and the expensive constraints (obstacles,
+        walls, moving obstacles, goal distances) are checked in one pass; only the cheap
+        robot-robot clearance is resolved robot by robot.
+        """
+        n, dev, sp = idx.numel(), self.device, st.spawn
+        r, count, A = st.robots.radius, st.robots.count, sp.attempts
+        rpos = torch.full((n, self.R, 2), -100.0, device=dev)
+        placed = torch.zeros(n, dtype=torch.bool, device=dev)
+        todo = torch.arange(n, device=dev)
+        margin = r + sp.robot_clearance
+        for _ in range(sp.rounds):
+            e, m = idx[todo], todo.numel()
+            side = self.arena_size[e]
+            cand = self._uniform(m, count * A, torch.full((m,), margin, device=dev), side - margin)  # [m, count*A, 2]
+            g = self._static_gap(cand, e) - margin
+            dm = masked_min(circle_sdf(cand, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
+            g = torch.minimum(g, dm - (r + sp.moving_clearance))
+            dg = masked_min((cand.unsqueeze(2) - self.goal_pos[e].unsqueeze(1)).norm(dim=-1), self.goal_active[e].unsqueeze(1))
+            g = torch.minimum(g, dg - sp.min_robot_goal_distance)
+            if sp.max_robot_goal_distance is not None:
+                g = torch.minimum(g, sp.max_robot_goal_distance - dg)
+            ok = (g >= 0).view(m, count, A)
+            cand = cand.view(m, count, A, 2)
+            pos = torch.full((m, self.R, 2), -100.0, device=dev)
+            good = torch.ones(m, dtype=torch.bool, device=dev)
+            rows = torch.arange(m, device=dev)
+            for j in range(count):
+                okj = ok[:, j]
+                if j:
+                    near = (cand[:, j].unsqueeze(2) - pos[:, :j].unsqueeze(1)).norm(dim=-1).amin(-1)  # [m, A]
+                    okj = okj & (near >= 2 * r + sp.robot_clearance)
+                pos[:, j] = cand[rows, j, okj.float().argmax(1)]
+                good &= okj.any(1)
+            rpos[todo[good]] = pos[good]
+            placed[todo[good]] = True
+            todo = todo[~good]
+            if todo.numel() == 0:
+                break
+        return rpos, placed
 
     # -- stepping ------------------------------------------------------------------------------
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
