@@ -90,10 +90,11 @@ def beam_kernel(
         iy = 1.0 / _safe(sn * beam_cos + c * beam_sin)
         o_x, o_y = ox[:, :, s : s + 1], oy[:, :, s : s + 1]
         hx, hy = box_half[:, None, s, 0:1], box_half[:, None, s, 1:2]
-        tx1, tx2 = (-hx - o_x) * ix, (hx - o_x) * ix
-        ty1, ty2 = (-hy - o_y) * iy, (hy - o_y) * iy
-        t_near = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp_min(0)
-        t_far = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
+        # slab x: crossings at (-+hx - o_x) * ix, i.e. -o_x*ix -+ hx*|ix| (same for y)
+        ax, wx_ = o_x * ix, hx * ix.abs()
+        ay, wy_ = o_y * iy, hy * iy.abs()
+        t_near = torch.maximum(-wx_ - ax, -wy_ - ay).clamp_min(0)
+        t_far = torch.minimum(wx_ - ax, wy_ - ay)
         hit = box_visible[:, None, s : s + 1] & (t_far >= t_near)
         out = torch.where(hit, torch.minimum(out, t_near), out)
     wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame
