@@ -42,7 +42,7 @@ def check_layout(env):
     inside = wall_gap(cpos, w.arena_size) - crad
     assert (inside[w.circ_active] >= sp.obstacle_gap - 1e-5).all()
     # nothing touches at spawn
-    assert not w._robot_contacts()[act].any()
+    assert not w.robot_contacts()[act].any()
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])

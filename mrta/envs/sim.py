@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from mrta.envs.geometry import box_sdf, circle_sdf, masked_min, wall_gap
+from mrta.envs import physics
+from mrta.envs.geometry import box_sdf, circle_sdf, masked_min
 from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
 from mrta.envs.scenario import ScenarioError, ScenarioSpec
 
@@ -92,7 +93,11 @@ class World:
         # lidar
         ang = beam_angles(spec.lidar.beams, device=dev)
         self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
+        # full batch: one static shape; reset subsets: any size, one dynamic compilation
         self._kernel = torch.compile(beam_kernel, dynamic=False) if spec.sim.compile else beam_kernel
+        self._kernel_subset = torch.compile(beam_kernel, dynamic=True) if spec.sim.compile else beam_kernel
+        self._substep = torch.compile(physics.substep, dynamic=False) if spec.sim.compile else physics.substep
+        self._static_gap_fn = torch.compile(physics.static_gap, dynamic=True) if spec.sim.compile else physics.static_gap
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
 
     # -- stages --------------------------------------------------------------------------------
@@ -274,9 +279,7 @@ class World:
 
     def _static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
         """Free distance ``[n, A]`` from points to static obstacles and walls in environments ``envs``."""
-        g_box = masked_min(box_sdf(p, self.box_pos[envs], self.box_half[envs], self.box_yaw[envs])[0], self.box_active[envs].unsqueeze(1))
-        g_circ = masked_min(circle_sdf(p, self.circ_pos[envs], self.circ_r[envs])[0], self.circ_active[envs].unsqueeze(1))
-        return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, self.arena_size[envs]))
+        return self._static_gap_fn(p, *self._shapes(envs))
 
     def _spawn_episode(self, idx: Tensor, st: ScenarioSpec) -> Tensor:
         """Moving obstacles and robots for the environments ``idx`` (layout in place); ``[n]`` whether all fit."""
@@ -284,25 +287,31 @@ class World:
         ok = torch.ones(n, dtype=torch.bool, device=dev)
         r, mo = st.robots.radius, st.moving_obstacles
         mact = torch.arange(self.M, device=dev).expand(n, -1) < mo.count
-        mpos = torch.full((n, self.M, 2), -100.0, device=dev)
-        for j in range(mo.count):
-            mpos[:, j], found = self._place(
-                idx, torch.full((n,), mo.radius + 0.05, device=dev),
-                lambda c, t: torch.minimum(
-                    self._static_gap(c, idx[t]) - (mo.radius + 0.05),
-                    masked_min(circle_sdf(c, mpos[t], torch.full((t.numel(), self.M), mo.radius, device=dev))[0],
-                               mact[t].unsqueeze(1) & (torch.arange(self.M, device=dev) < j)) - mo.radius - 0.05,
-                ),
-            )
-            ok &= self._note(found, f"moving obstacle {j}")
+        margin = mo.radius + 0.05
+        mpos, found = self._spawn_disks(
+            idx, mo.count, self.M, margin, 2 * mo.radius + 0.05, lambda c, e: self._static_gap(c, e) - margin
+        )
+        ok &= self._note(found, "the moving obstacles")
         heading = self._rand(n, self.M) * 2 * math.pi
         self.mov_pos[idx] = mpos
         self.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * mo.speed * mact.unsqueeze(-1)
         self.mov_r[idx], self.mov_active[idx] = mo.radius, mact
         self.mov_target[idx] = self._uniform(n, self.M, torch.full((n,), 0.5, device=dev), self.arena_size[idx] - 0.5)
 
+        margin = r + sp.robot_clearance
+
+        def robot_free(c: Tensor, e: Tensor) -> Tensor:
+            g = self._static_gap(c, e) - margin
+            dm = masked_min(circle_sdf(c, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
+            g = torch.minimum(g, dm - (r + sp.moving_clearance))
+            dg = masked_min((c.unsqueeze(2) - self.goal_pos[e].unsqueeze(1)).norm(dim=-1), self.goal_active[e].unsqueeze(1))
+            g = torch.minimum(g, dg - sp.min_robot_goal_distance)
+            if sp.max_robot_goal_distance is not None:
+                g = torch.minimum(g, sp.max_robot_goal_distance - dg)
+            return g
+
         ract = torch.arange(self.R, device=dev).expand(n, -1) < st.robots.count
-        rpos, found = self._spawn_robots(idx, st)
+        rpos, found = self._spawn_disks(idx, st.robots.count, self.R, margin, 2 * r + sp.robot_clearance, robot_free)
         ok &= self._note(found, "the robots")
         self.robot_pos[idx] = rpos
         self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
@@ -312,48 +321,45 @@ class World:
         self.goal_owner[idx] = -1
         return ok
 
-    def _spawn_robots(self, idx: Tensor, st: ScenarioSpec) -> tuple[Tensor, Tensor]:
-        """Robot positions ``[n, R, 2]`` (inactive slots far outside) and ``[n]`` whether all fit.
+    def _spawn_disks(
+        self, idx: Tensor, count: int, slots: int, wall_margin: float, pair_distance: float, free_fn
+    ) -> tuple[Tensor, Tensor]:
+        """``count`` disks per environment in ``idx``, centres at least ``wall_margin`` from the
+        walls and ``pair_distance`` apart: positions ``[n, slots, 2]`` (unused slots far
+        outside) and ``[n]`` whether all fit.
 
-        Every robot draws its candidates at once and the expensive constraints (obstacles,
-        walls, moving obstacles, goal distances) are checked in one pass; only the cheap
-        robot-robot clearance is resolved robot by robot.
+        Every disk draws its candidates at once and ``free_fn(candidates [m, A, 2], envs [m])``,
+        the expensive slack to everything already in the arena, is evaluated in one pass; only
+        the cheap disk-disk distance is resolved disk by disk.
         """
-        n, dev, sp = idx.numel(), self.device, st.spawn
-        r, count, A = st.robots.radius, st.robots.count, sp.attempts
-        rpos = torch.full((n, self.R, 2), -100.0, device=dev)
+        n, dev, sp = idx.numel(), self.device, self.pending.spawn
+        A = sp.attempts
+        out = torch.full((n, slots, 2), -100.0, device=dev)
         placed = torch.zeros(n, dtype=torch.bool, device=dev)
+        if count == 0:
+            return out, ~placed
         todo = torch.arange(n, device=dev)
-        margin = r + sp.robot_clearance
         for _ in range(sp.rounds):
             e, m = idx[todo], todo.numel()
-            side = self.arena_size[e]
-            cand = self._uniform(m, count * A, torch.full((m,), margin, device=dev), side - margin)  # [m, count*A, 2]
-            g = self._static_gap(cand, e) - margin
-            dm = masked_min(circle_sdf(cand, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
-            g = torch.minimum(g, dm - (r + sp.moving_clearance))
-            dg = masked_min((cand.unsqueeze(2) - self.goal_pos[e].unsqueeze(1)).norm(dim=-1), self.goal_active[e].unsqueeze(1))
-            g = torch.minimum(g, dg - sp.min_robot_goal_distance)
-            if sp.max_robot_goal_distance is not None:
-                g = torch.minimum(g, sp.max_robot_goal_distance - dg)
-            ok = (g >= 0).view(m, count, A)
+            cand = self._uniform(m, count * A, torch.full((m,), wall_margin, device=dev), self.arena_size[e] - wall_margin)
+            ok = (free_fn(cand, e) >= 0).view(m, count, A)
             cand = cand.view(m, count, A, 2)
-            pos = torch.full((m, self.R, 2), -100.0, device=dev)
+            pos = torch.full((m, slots, 2), -100.0, device=dev)
             good = torch.ones(m, dtype=torch.bool, device=dev)
             rows = torch.arange(m, device=dev)
             for j in range(count):
                 okj = ok[:, j]
                 if j:
                     near = (cand[:, j].unsqueeze(2) - pos[:, :j].unsqueeze(1)).norm(dim=-1).amin(-1)  # [m, A]
-                    okj = okj & (near >= 2 * r + sp.robot_clearance)
+                    okj = okj & (near >= pair_distance)
                 pos[:, j] = cand[rows, j, okj.float().argmax(1)]
                 good &= okj.any(1)
-            rpos[todo[good]] = pos[good]
+            out[todo[good]] = pos[good]
             placed[todo[good]] = True
             todo = todo[~good]
             if todo.numel() == 0:
                 break
-        return rpos, placed
+        return out, placed
 
     # -- stepping ------------------------------------------------------------------------------
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
@@ -366,13 +372,14 @@ class World:
         collided = torch.zeros_like(acting)
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
+        waypoints = self.pending.moving_obstacles.motion == "waypoints"
         for _ in range(n_sub):
-            half = self.robot_yaw + 0.5 * w * dt * moving
-            step_len = (v * dt * moving).unsqueeze(-1)
-            self.robot_pos = self.robot_pos + step_len * torch.stack((half.cos(), half.sin()), -1)
-            self.robot_yaw = torch.remainder(self.robot_yaw + w * dt * moving + math.pi, 2 * math.pi) - math.pi
-            self._move_obstacles(dt)
-            hit = self._robot_contacts() & moving
+            fresh = self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5 if waypoints else self.mov_target
+            self.robot_pos, self.robot_yaw, self.mov_pos, self.mov_vel, self.mov_target, hit = self._substep(
+                self.robot_pos, self.robot_yaw, v, w, moving, self.robot_active, self.robot_done, spec.robots.radius,
+                self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target, fresh,
+                *self._shapes(), dt, waypoints,
+            )
             collided |= hit
             moving &= ~hit
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
@@ -403,75 +410,29 @@ class World:
         self.last_success = success
         return StepEvents(acting, collided, claimed, occupied, success, terminated, truncated)
 
-    def _robot_contacts(self) -> Tensor:
-        """``[B, R]`` robots touching a wall, an obstacle or another robot right now."""
-        r = self.spec.robots.radius
-        p = self.robot_pos
-        gap = self._static_gap_all(p)
-        dm = masked_min(circle_sdf(p, self.mov_pos, self.mov_r)[0], self.mov_active.unsqueeze(1))
-        dr = (p.unsqueeze(2) - p.unsqueeze(1)).norm(dim=-1)
-        others = self.robot_active.unsqueeze(1) & ~self._eye
-        drr = masked_min(dr, others) - r
-        return torch.minimum(torch.minimum(gap, dm), drr) < r
+    def _shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
+        """The static shapes and arena size, in the order ``physics.static_gap`` takes them."""
+        return (
+            self.box_pos[envs], self.box_half[envs], self.box_yaw[envs], self.box_active[envs],
+            self.circ_pos[envs], self.circ_r[envs], self.circ_active[envs], self.arena_size[envs],
+        )
 
-    def _static_gap_all(self, p: Tensor) -> Tensor:
-        g_box = masked_min(box_sdf(p, self.box_pos, self.box_half, self.box_yaw)[0], self.box_active.unsqueeze(1))
-        g_circ = masked_min(circle_sdf(p, self.circ_pos, self.circ_r)[0], self.circ_active.unsqueeze(1))
-        return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, self.arena_size))
-
-    def _move_obstacles(self, dt: float) -> None:
-        """Moving cylinders: straight lines reflected off walls, static obstacles, parked robots
-        and each other (``bounce``), or straight to random targets (``waypoints``)."""
-        if self.M == 0:
-            return
-        act = self.mov_active.unsqueeze(-1)
-        speed = self.mov_vel.norm(dim=-1, keepdim=True)
-        if self.pending.moving_obstacles.motion == "waypoints":
-            to = self.mov_target - self.mov_pos
-            self.mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
-        pos = self.mov_pos + self.mov_vel * dt * act
-        # the nearest contact among static shapes, parked robots and other moving obstacles
-        sdf_b, n_b = box_sdf(pos, self.box_pos, self.box_half, self.box_yaw)
-        sdf_c, n_c = circle_sdf(pos, self.circ_pos, self.circ_r)
-        parked = self.robot_active & self.robot_done
-        sdf_r, n_r = circle_sdf(pos, self.robot_pos, torch.full_like(self.robot_pos[..., 0], self.spec.robots.radius))
-        sdf_m, n_m = circle_sdf(pos, self.mov_pos, self.mov_r)
-        eye = torch.eye(self.M, dtype=torch.bool, device=self.device)
-        sdf = torch.cat((
-            torch.where(self.box_active.unsqueeze(1), sdf_b, torch.inf),
-            torch.where(self.circ_active.unsqueeze(1), sdf_c, torch.inf),
-            torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
-            torch.where(self.mov_active.unsqueeze(1) & ~eye, sdf_m, torch.inf),
-        ), dim=2) - self.mov_r.unsqueeze(-1)
-        normals = torch.cat((n_b, n_c, n_r, n_m), dim=2)
-        k = sdf.argmin(dim=2, keepdim=True)
-        depth = sdf.gather(2, k).squeeze(2)  # [B, M]
-        normal = normals.gather(2, k.unsqueeze(-1).expand(-1, -1, 1, 2)).squeeze(2)
-        touch = (depth < 0) & self.mov_active
-        vn = (self.mov_vel * normal).sum(-1, keepdim=True)
-        reflect = touch.unsqueeze(-1) & (vn < 0)
-        vel = torch.where(reflect, self.mov_vel - 2 * vn * normal, self.mov_vel)
-        pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
-        # walls
-        lo = self.mov_r.unsqueeze(-1)
-        hi = self.arena_size.view(-1, 1, 1) - lo
-        vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
-        wall = ((pos < lo) | (pos > hi)).any(-1)
-        pos = torch.minimum(torch.maximum(pos, lo), hi)
-        if self.pending.moving_obstacles.motion == "waypoints":
-            arrived = (self.mov_target - pos).norm(dim=-1) < 0.1
-            renew = (arrived | touch | wall) & self.mov_active
-            fresh = self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5
-            self.mov_target = torch.where(renew.unsqueeze(-1), fresh, self.mov_target)
-        self.mov_pos = torch.where(act, pos, self.mov_pos)
-        self.mov_vel = vel
+    def robot_contacts(self) -> Tensor:
+        """``[B, R]`` active robots touching a wall, an obstacle or another robot right now."""
+        zero = torch.zeros_like(self.robot_yaw)
+        *_, hit = physics.substep(
+            self.robot_pos, self.robot_yaw, zero, zero, self.robot_active, self.robot_active, self.robot_done,
+            self.spec.robots.radius, self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target,
+            self.mov_target, *self._shapes(), 0.0, False,
+        )
+        return hit
 
     # -- sensing -------------------------------------------------------------------------------
     def lidar(self, envs: Tensor | None = None) -> Tensor:
         """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
         robots), for all environments or those in ``envs``."""
         sel = slice(None) if envs is None else envs
-        kernel = self._kernel if envs is None else beam_kernel  # a subset is a new shape: eager
+        kernel = self._kernel if envs is None else self._kernel_subset
         rp, ract = self.robot_pos[sel], self.robot_active[sel]
         centers = torch.cat((self.circ_pos[sel], self.mov_pos[sel], rp), dim=1)
         radii = torch.cat((self.circ_r[sel], self.mov_r[sel], torch.full_like(rp[..., 0], self.spec.robots.radius)), 1)

@@ -1,0 +1,120 @@
+"""One integration sub-step of the world as a pure function of tensors.
+
+Kept free of ``self`` and Python-side state so ``torch.compile`` can fuse the whole sub-step
+(unicycle motion, moving-obstacle bounces, contact tests) into a few kernels; the world calls
+the compiled version when ``sim.compile`` is on and the same function eagerly otherwise.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from mrta.envs.geometry import box_sdf, circle_sdf, masked_min, wall_gap
+
+
+def static_gap(
+    p: Tensor,
+    box_pos: Tensor,
+    box_half: Tensor,
+    box_yaw: Tensor,
+    box_active: Tensor,
+    circ_pos: Tensor,
+    circ_r: Tensor,
+    circ_active: Tensor,
+    arena_size: Tensor,
+) -> Tensor:
+    """Free distance ``[B, P]`` from points to the nearest static obstacle or wall."""
+    g_box = masked_min(box_sdf(p, box_pos, box_half, box_yaw)[0], box_active.unsqueeze(1))
+    g_circ = masked_min(circle_sdf(p, circ_pos, circ_r)[0], circ_active.unsqueeze(1))
+    return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, arena_size))
+
+
+def substep(
+    robot_pos: Tensor,
+    robot_yaw: Tensor,
+    v: Tensor,
+    w: Tensor,
+    moving: Tensor,
+    robot_active: Tensor,
+    robot_done: Tensor,
+    robot_radius: float,
+    mov_pos: Tensor,
+    mov_vel: Tensor,
+    mov_r: Tensor,
+    mov_active: Tensor,
+    mov_target: Tensor,
+    fresh_target: Tensor,
+    box_pos: Tensor,
+    box_half: Tensor,
+    box_yaw: Tensor,
+    box_active: Tensor,
+    circ_pos: Tensor,
+    circ_r: Tensor,
+    circ_active: Tensor,
+    arena_size: Tensor,
+    dt: float,
+    waypoints: bool,
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """Advance robots (``[B, R]`` commands ``v``, ``w`` where ``moving``) and moving obstacles by ``dt``.
+
+    Returns the new robot positions and headings, moving-obstacle positions, velocities and
+    targets, and ``[B, R]`` which robots touch a wall, an obstacle or another robot.
+    """
+    shapes = (box_pos, box_half, box_yaw, box_active, circ_pos, circ_r, circ_active, arena_size)
+    # unicycle, midpoint rule
+    turn = w * dt * moving
+    half = robot_yaw + 0.5 * turn
+    step_len = (v * dt * moving).unsqueeze(-1)
+    robot_pos = robot_pos + step_len * torch.stack((half.cos(), half.sin()), -1)
+    robot_yaw = torch.remainder(robot_yaw + turn + torch.pi, 2 * torch.pi) - torch.pi
+
+    # moving cylinders: reflected by the nearest contact (static shapes, parked robots, each other)
+    M = mov_pos.shape[1]
+    if M > 0:
+        act = mov_active.unsqueeze(-1)
+        if waypoints:
+            speed = mov_vel.norm(dim=-1, keepdim=True)
+            to = mov_target - mov_pos
+            mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
+        pos = mov_pos + mov_vel * dt * act
+        sdf_b, n_b = box_sdf(pos, box_pos, box_half, box_yaw)
+        sdf_c, n_c = circle_sdf(pos, circ_pos, circ_r)
+        parked = robot_active & robot_done
+        sdf_r, n_r = circle_sdf(pos, robot_pos, torch.full_like(robot_pos[..., 0], robot_radius))
+        sdf_m, n_m = circle_sdf(pos, mov_pos, mov_r)
+        not_self = ~torch.eye(M, dtype=torch.bool, device=pos.device)
+        sdf = torch.cat((
+            torch.where(box_active.unsqueeze(1), sdf_b, torch.inf),
+            torch.where(circ_active.unsqueeze(1), sdf_c, torch.inf),
+            torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
+            torch.where(mov_active.unsqueeze(1) & not_self, sdf_m, torch.inf),
+        ), dim=2) - mov_r.unsqueeze(-1)
+        normals = torch.cat((n_b, n_c, n_r, n_m), dim=2)
+        k = sdf.argmin(dim=2, keepdim=True)
+        depth = sdf.gather(2, k).squeeze(2)  # [B, M]
+        normal = normals.gather(2, k.unsqueeze(-1).expand(-1, -1, 1, 2)).squeeze(2)
+        touch = (depth < 0) & mov_active
+        vn = (mov_vel * normal).sum(-1, keepdim=True)
+        vel = torch.where(touch.unsqueeze(-1) & (vn < 0), mov_vel - 2 * vn * normal, mov_vel)
+        pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
+        lo = mov_r.unsqueeze(-1)
+        hi = arena_size.view(-1, 1, 1) - lo
+        vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
+        wall = ((pos < lo) | (pos > hi)).any(-1)
+        pos = torch.minimum(torch.maximum(pos, lo), hi)
+        if waypoints:
+            renew = (((mov_target - pos).norm(dim=-1) < 0.1) | touch | wall) & mov_active
+            mov_target = torch.where(renew.unsqueeze(-1), fresh_target, mov_target)
+        mov_pos = torch.where(act, pos, mov_pos)
+        mov_vel = vel
+
+    # contacts
+    gap = static_gap(robot_pos, *shapes)
+    dm = masked_min(circle_sdf(robot_pos, mov_pos, mov_r)[0], mov_active.unsqueeze(1))
+    dr = (robot_pos.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1)
+    R = robot_pos.shape[1]
+    others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=dr.device)
+    drr = masked_min(dr, others) - robot_radius
+    hit = torch.minimum(torch.minimum(gap, dm), drr) < robot_radius
+    return robot_pos, robot_yaw, mov_pos, mov_vel, mov_target, hit & moving
