@@ -1,7 +1,6 @@
 import math
 
 import pytest
-
 from conftest import MAX, MID, empty_env, place, step
 
 

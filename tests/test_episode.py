@@ -2,7 +2,6 @@ import math
 
 import pytest
 import torch
-
 from conftest import MAX, MID, act, empty_env, place, step
 
 
@@ -108,13 +107,13 @@ def test_same_seed_same_episode():
         env = make_env("full", num_envs=4)
         env.set_seed(seed)
         g = torch.Generator().manual_seed(123)
-        td = env.reset()
+        env.reset()
         outs = []
         for _ in range(40):
             a = env.full_action_spec.zero()
             for k in ("linear", "angular"):
                 a["agents", "action", k] = torch.randint(0, 17, (4, 4), generator=g)
-            td = env.step_and_maybe_reset(a)[1]
+            env.step_and_maybe_reset(a)
             outs.append(env.world.robot_pos.clone())
         return torch.stack(outs), env.world.goal_pos.clone()
 

@@ -2,7 +2,6 @@ import math
 
 import pytest
 import torch
-
 from conftest import empty_env, place
 
 
@@ -76,11 +75,10 @@ def test_observation_pools_clamps_and_adds_noise():
     assert torch.all(lid[1] == 0)  # no derivative on the first frame
     noisy = empty_env(lidar={"noise_std": 0.05})
     o = place(noisy, robots=[(1.0, 2.5, 0.0)], goals=[(4.5, 4.5)])
-    l = o["agents", "observation", "lidar"][0, 0, 0, 0]
-    clean = noisy.world.lidar()[0, 0].clamp(0.12, 3.5)
-    err = (l - clean)
-    assert 0.03 < err.std().item() < 0.07
-    assert l.min().item() >= 0.12 and l.max().item() <= 3.5
+    reading = o["agents", "observation", "lidar"][0, 0, 0, 0]
+    clean = noisy.world.lidar()[0, 0]
+    assert 0.03 < (reading - clean).std().item() < 0.07
+    assert reading.min().item() >= 0.12 and reading.max().item() <= 3.5
 
 
 def test_compiled_lidar_matches_eager():

@@ -2,7 +2,6 @@ import math
 
 import pytest
 import torch
-
 from conftest import MAX, MID, empty_env, place, step
 
 

@@ -2,10 +2,18 @@ import math
 
 import pytest
 import torch
-
 from conftest import MAX, MID, empty_env, place, step
+
 from mrta.envs import ScenarioError, load_scenario, make_env
-from mrta.envs.rewards import RewardInputs, distance_term, heading_term, obstacle_term, others_term, progress_term, time_term
+from mrta.envs.rewards import (
+    RewardInputs,
+    distance_term,
+    heading_term,
+    obstacle_term,
+    others_term,
+    progress_term,
+    time_term,
+)
 
 
 def inputs(**kw):
