@@ -43,6 +43,8 @@ def test_stage_reward_weights_apply_per_arena():
         ({"robots": {"slots": 3, "count": 3}}, "robots.slots cannot change"),
         ({"reward": {"terms": {"distance": {"weight": 1.0}}}}, "same terms"),
         ({"robots": {"count": 7}}, r"robots.count must be in"),
+        ({"robots": {"max_linear_speed": 0.5}}, "robots.max_linear_speed cannot change"),
+        ({"moving_obstacles": {"speed": 3.0}}, "episode.substeps"),
     ],
 )
 def test_bad_stages_are_rejected(stage, match):

@@ -183,22 +183,29 @@ class MultiRobotEnv(EnvBase):
         noise = lid.noise_std * torch.randn(ranges.shape, generator=self.world.generator, device=self.device)
         return torch.where(robot_active.unsqueeze(-1), (ranges + noise).clamp(lid.range_min, lid.range_max), 0.0)
 
-    def _check_action(self, index: torch.Tensor, key: str) -> torch.Tensor:
-        if index.dtype.is_floating_point or index.dtype == torch.bool:
-            raise ValueError(f"('agents', 'action', '{key}') must hold integer bin indices, got dtype {index.dtype}")
+    def _actions(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """The two action indices as unit commands; a clear error for a wrong dtype, shape or range."""
+        out = []
         expected = (*self.batch_size, self.R)
-        if tuple(index.shape) != expected:
-            raise ValueError(f"('agents', 'action', '{key}') must have shape {list(expected)}, got {list(index.shape)}")
-        lo, hi = int(index.min()), int(index.max())
-        if lo < 0 or hi >= ACTION_BINS:
-            raise ValueError(f"('agents', 'action', '{key}') must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
-        return action_to_unit(index)
+        for key in ACTION_KEYS:
+            index = tensordict.get(key)
+            if index.dtype.is_floating_point or index.dtype == torch.bool:
+                raise ValueError(f"{key} must hold integer bin indices, got dtype {index.dtype}")
+            if tuple(index.shape) != expected:
+                raise ValueError(f"{key} must have shape {list(expected)}, got {list(index.shape)}")
+            out.append(index)
+        lin, ang = out
+        if bool(((lin < 0) | (lin >= ACTION_BINS) | (ang < 0) | (ang >= ACTION_BINS)).any()):  # one sync
+            for key, index in zip(ACTION_KEYS, out, strict=True):
+                lo, hi = int(index.min()), int(index.max())
+                if lo < 0 or hi >= ACTION_BINS:
+                    raise ValueError(f"{key} must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
+        return action_to_unit(lin), action_to_unit(ang)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
-        v = self._check_action(tensordict.get(ACTION_KEYS[0]), "linear") * self._lin_scale
-        om = self._check_action(tensordict.get(ACTION_KEYS[1]), "angular") * self._ang_scale
-        ev = w.step(v, om)
+        lin, ang = self._actions(tensordict)
+        ev = w.step(lin * self._lin_scale, ang * self._ang_scale)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
         lidar = self._sense(w.lidar(), w.robot_active)

@@ -111,10 +111,18 @@ class World:
             "lidar": (stage.lidar, base.lidar),
             "observation": (stage.observation, base.observation),
             "episode.control_period": (stage.episode.control_period, base.episode.control_period),
+            "robots.max_linear_speed": (stage.robots.max_linear_speed, base.robots.max_linear_speed),
+            "robots.max_angular_speed": (stage.robots.max_angular_speed, base.robots.max_angular_speed),
+            "sim": (stage.sim, base.sim),
         }
         for key, (new, old) in fixed.items():
             if new != old:
                 raise ScenarioError(f"stage {stage_id}: {key} cannot change during a run ({old} -> {new})")
+        if stage.substeps > base.substeps:
+            raise ScenarioError(
+                f"stage {stage_id}: episode.substeps: its moving obstacles need {stage.substeps} sub-steps, the "
+                f"environment integrates {base.substeps}; build the environment from the fastest stage"
+            )
         for key, n, slots in (
             ("static_obstacles.circles", stage.static_obstacles.circles, self.C),
             ("static_obstacles.boxes", stage.static_obstacles.boxes, self.S),
@@ -184,7 +192,7 @@ class World:
         ``[m, A, 2]`` and the rows ``[m]`` they belong to, to a slack ``[m, A]``. Returns the
         points ``[n, 2]`` and ``[n]`` whether each one was found (else: the last candidate).
         """
-        sp = self.spec.spawn
+        sp = self.pending.spawn
         n = idx.numel()
         out = torch.zeros(n, 2, device=self.device)
         todo = torch.arange(n, device=self.device)
