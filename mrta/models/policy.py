@@ -1,0 +1,242 @@
+"""The shared-trunk actor-critic of paper section 3.3, as TorchRL modules.
+
+One network for every robot (parameter sharing): encoders for each observation part, a ReLU
+trunk shared by both heads, a tanh policy head with two 17-way categorical outputs (linear and
+angular velocity) and a tanh value head with a linear output.
+
+- lidar: 1-D convolutions over the beams with *circular* padding (beam 359 neighbours beam 0),
+  history frames and the reading/derivative pair as input channels;
+- goals, other robots: masked and flattened into linear layers (the goal slots keep their
+  identity, which the policy needs to drive to one of them);
+- time: one scaled scalar.
+
+Masked goals and robots are multiplied by zero *inside* the model, so whatever the
+environment leaves in those slots cannot change the output.
+
+The model knows the observation only through its shapes (``ObservationShapes``); it reads
+nothing of the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import torch
+from tensordict.nn import CompositeDistribution, TensorDictModule
+from torch import Tensor, nn
+from torchrl.modules import ActorValueOperator, ProbabilisticActor, ValueOperator
+
+OBS = ("agents", "observation")
+HIDDEN = ("agents", "hidden")
+ACTION_NAMES = ("linear", "angular")
+
+
+@dataclass(frozen=True)
+class ObservationShapes:
+    """Per-agent observation sizes, as the environment's spec gives them."""
+
+    history: int
+    """Frames H."""
+    goals: int
+    """Goal slots G."""
+    robots: int
+    """Robot slots R (the model sees R - 1 others)."""
+    lidar_bins: int
+    """Lidar readings per frame."""
+    claimed_flags: bool
+    """Whether ``goal_claimed`` is part of the observation."""
+    action_bins: int = 17
+    """Categories of each action head."""
+
+    @classmethod
+    def from_spec(cls, spec) -> ObservationShapes:
+        """Sizes from an env's ``observation_spec`` (a ``Composite`` with the ``OBS`` entries)."""
+        obs = spec[OBS]
+        H, _, G = obs["goals"].shape[-3:]
+        return cls(
+            history=H,
+            goals=G,
+            robots=obs["others"].shape[-3] + 1,
+            lidar_bins=obs["lidar"].shape[-1],
+            claimed_flags="goal_claimed" in obs.keys(),
+        )
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    lidar_channels: tuple[int, ...] = (16, 32)
+    """Output channels of each circular Conv1d over the beams (each halves the length)."""
+    lidar_kernel: int = 5
+    """Convolution kernel size (odd)."""
+    lidar_pool: int = 4
+    """Adaptive max-pool of the last conv map to this length before the linear layer (0: none)."""
+    lidar_embed: int = 128
+    """Lidar embedding width."""
+    goal_embed: int = 64
+    """Embedding width of the robot's own goal features."""
+    others_embed: int = 64
+    """Embedding width of the other robots' goal features."""
+    trunk: tuple[int, ...] = (256, 256)
+    """Shared ReLU layers."""
+    policy_hidden: tuple[int, ...] = (128,)
+    """tanh layers of the policy head."""
+    value_hidden: tuple[int, ...] = (128,)
+    """tanh layers of the value head."""
+    distance_scale: float = 0.2
+    """Goal distances are multiplied by this (1 / arena size)."""
+    rate_scale: float = 1.0 / 1.82
+    """Goal distance and bearing rates are multiplied by this (1 / max turn rate)."""
+    lidar_scale: float = 1.0 / 3.5
+    """Lidar readings are multiplied by this (1 / max range)."""
+    lidar_rate_scale: float = 0.1 / 3.5
+    """Lidar rates are multiplied by this (per-step change in range units)."""
+    time_scale: float = 1.0 / 120.0
+    """Elapsed time is multiplied by this (1 / T_max)."""
+
+
+PRESETS: dict[str, ModelConfig] = {
+    # small and fast: what trains on a 2-core CPU
+    "default": ModelConfig(),
+    # 1,179,569 parameters with the paper's 75-frame observation (the paper: 1,179,347)
+    "paper": ModelConfig(
+        lidar_channels=(32, 32),
+        lidar_kernel=5,
+        lidar_pool=0,
+        lidar_embed=206,
+        goal_embed=128,
+        others_embed=64,
+        trunk=(256,),
+        policy_hidden=(128,),
+        value_hidden=(128,),
+    ),
+}
+
+
+def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(a, b))
+        if last_act or i < len(sizes) - 2:
+            layers.append(act())
+    return nn.Sequential(*layers)
+
+
+class Encoder(nn.Module):
+    """Observation parts to the shared hidden vector (the trunk included)."""
+
+    def __init__(self, shapes: ObservationShapes, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.shapes, self.cfg = shapes, cfg
+        H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
+        convs: list[nn.Module] = []
+        channels, length = 2 * H, L
+        for out in cfg.lidar_channels:
+            convs += [
+                nn.Conv1d(channels, out, cfg.lidar_kernel, stride=2, padding=cfg.lidar_kernel // 2, padding_mode="circular"),
+                nn.ReLU(),
+            ]
+            channels, length = out, (length + 2 * (cfg.lidar_kernel // 2) - cfg.lidar_kernel) // 2 + 1
+        if cfg.lidar_pool:
+            convs.append(nn.AdaptiveMaxPool1d(cfg.lidar_pool))
+            length = cfg.lidar_pool
+        self.lidar = nn.Sequential(*convs, nn.Flatten(), nn.Linear(channels * length, cfg.lidar_embed), nn.ReLU())
+        self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
+        self.others = nn.Sequential(nn.Linear(H * (R - 1) * 4 * G, cfg.others_embed), nn.ReLU())
+        width = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed + 1
+        self.trunk = _mlp([width, *cfg.trunk], nn.ReLU)
+        self.out_features = cfg.trunk[-1]
+        feature_scale = torch.tensor([cfg.distance_scale, 1.0 / torch.pi, cfg.rate_scale, cfg.rate_scale])
+        self.register_buffer("feature_scale", feature_scale.view(4, 1), persistent=False)
+        self.register_buffer("lidar_scale", torch.tensor([cfg.lidar_scale, cfg.lidar_rate_scale]).view(2, 1), persistent=False)
+
+    def forward(
+        self,
+        goals: Tensor,
+        others: Tensor,
+        lidar: Tensor,
+        time: Tensor,
+        goal_mask: Tensor,
+        other_mask: Tensor,
+        goal_claimed: Tensor | None = None,
+    ) -> Tensor:
+        batch = goals.shape[:-3]
+        gm = goal_mask.to(goals.dtype)  # [*, G]
+        g = goals * self.feature_scale * gm.unsqueeze(-2).unsqueeze(-3)  # [*, H, 4, G]
+        om = other_mask.to(goals.dtype)[..., None, :, None, None] * gm[..., None, None, None, :]
+        o = others * self.feature_scale * om  # [*, H, R-1, 4, G]
+        parts = [g.reshape(*batch, -1)]
+        if self.shapes.claimed_flags:
+            parts.append(goal_claimed * gm)
+        x_goals = self.goals(torch.cat(parts, dim=-1))
+        x_others = self.others(o.reshape(*batch, -1))
+        scan = (lidar * self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
+        x_lidar = self.lidar(scan).reshape(*batch, -1)
+        x = torch.cat((x_lidar, x_goals, x_others, time * self.cfg.time_scale), dim=-1)
+        return self.trunk(x)
+
+
+class PolicyHead(nn.Module):
+    """tanh layers, then one logit vector per action head."""
+
+    def __init__(self, width: int, cfg: ModelConfig, bins: int) -> None:
+        super().__init__()
+        self.body = _mlp([width, *cfg.policy_hidden], nn.Tanh)
+        self.heads = nn.ModuleList(nn.Linear(cfg.policy_hidden[-1], bins) for _ in ACTION_NAMES)
+
+    def forward(self, hidden: Tensor) -> tuple[Tensor, ...]:
+        h = self.body(hidden)
+        return tuple(head(h) for head in self.heads)
+
+
+def observation_keys(shapes: ObservationShapes) -> list[tuple[str, str, str]]:
+    """The encoder's input keys, in its argument order."""
+    names = ["goals", "others", "lidar", "time", "goal_mask", "other_mask"]
+    if shapes.claimed_flags:
+        names.append("goal_claimed")
+    return [(*OBS, n) for n in names]
+
+
+def make_actor_critic(
+    shapes: ObservationShapes,
+    *,
+    preset: Literal["default", "paper"] | ModelConfig = "default",
+    action_spec=None,
+) -> ActorValueOperator:
+    """The actor-critic: ``.get_policy_operator()`` samples ``("agents", "action", name)`` with
+    per-head log-probs; ``.get_value_operator()`` writes ``("agents", "state_value")``.
+
+    ``ExplorationType.DETERMINISTIC`` (``set_exploration_type``) picks the most probable bin of
+    each head, as the paper does at test time.
+    """
+    cfg = PRESETS[preset] if isinstance(preset, str) else preset
+    encoder = Encoder(shapes, cfg)
+    common = TensorDictModule(encoder, in_keys=observation_keys(shapes), out_keys=[HIDDEN])
+    head = TensorDictModule(
+        PolicyHead(encoder.out_features, cfg, shapes.action_bins),
+        in_keys=[HIDDEN],
+        out_keys=[("agents", "params", name, "logits") for name in ACTION_NAMES],
+    )
+    actor = ProbabilisticActor(
+        head,
+        in_keys=[("agents", "params")],
+        out_keys=[("agents", "action", name) for name in ACTION_NAMES],
+        distribution_class=CompositeDistribution,
+        distribution_kwargs={
+            "distribution_map": {name: torch.distributions.Categorical for name in ACTION_NAMES},
+            "name_map": {name: ("agents", "action", name) for name in ACTION_NAMES},
+        },
+        return_log_prob=True,
+        spec=action_spec,
+    )
+    value = ValueOperator(
+        _mlp([encoder.out_features, *cfg.value_hidden, 1], nn.Tanh, last_act=False),
+        in_keys=[HIDDEN],
+        out_keys=[("agents", "state_value")],
+    )
+    return ActorValueOperator(common, actor, value)
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Trainable parameters (a shared trunk counts once)."""
+    return sum(p.numel() for p in {id(p): p for p in module.parameters() if p.requires_grad}.values())

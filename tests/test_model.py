@@ -1,0 +1,101 @@
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from mrta.envs import make_env
+from mrta.models import ObservationShapes, count_parameters, make_actor_critic
+
+
+@pytest.fixture(scope="module")
+def setup():
+    env = make_env("full", num_envs=4, robots={"count": 3}, goals={"count": 3})
+    env.set_seed(0)
+    td = env.reset()
+    torch.manual_seed(0)
+    ac = make_actor_critic(ObservationShapes.from_spec(env.observation_spec), action_spec=env.full_action_spec)
+    return env, td, ac
+
+
+def test_paper_preset_parameter_count():
+    shapes = ObservationShapes.from_spec(make_env("paper", num_envs=1).observation_spec)
+    n = count_parameters(make_actor_critic(shapes, preset="paper"))
+    print(f"paper preset: {n:,} parameters (paper: 1,179,347)")
+    assert abs(n - 1_179_347) / 1_179_347 < 0.01
+
+
+def test_outputs_and_shapes(setup):
+    env, td, ac = setup
+    with torch.no_grad():
+        out = ac(td.clone())
+    a = out["agents", "action"]
+    assert a["linear"].shape == (4, 4) and a["angular"].shape == (4, 4)
+    assert a["linear"].dtype == torch.int64 and int(a["linear"].max()) < 17
+    assert out["agents", "state_value"].shape == (4, 4, 1)
+    assert out["agents", "action", "linear_log_prob"].shape == (4, 4)
+    env.step(out)  # the env accepts what the policy writes
+
+
+def _with(td, key, value):
+    td = td.clone()
+    td[key] = value
+    return td
+
+
+def test_masked_goals_and_robots_cannot_change_the_output(setup):
+    env, td, ac = setup
+    obs = ("agents", "observation")
+    pol = ac.get_policy_operator()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        ref = ac(td.clone())
+        g = td[(*obs, "goals")].clone()
+        g[..., 3] = torch.randn_like(g[..., 3]) * 100  # goal slot 3 is inactive
+        o = td[(*obs, "others")].clone()
+        o[:, 0, :, 2] = torch.randn_like(o[:, 0, :, 2]) * 100  # robot 0's third other is robot 3: inactive
+        o[..., 3] = 50.0  # inactive goal as seen by the others
+        c = td[(*obs, "goal_claimed")].clone()
+        c[..., 3] = 1.0
+        noisy = _with(_with(_with(td, (*obs, "goals"), g), (*obs, "others"), o), (*obs, "goal_claimed"), c)
+        out = ac(noisy)
+        pol(noisy)
+    for key in [("agents", "params", "linear", "logits"), ("agents", "params", "angular", "logits"), ("agents", "state_value")]:
+        assert torch.allclose(out[key][:, :3], ref[key][:, :3], atol=1e-5), key
+    # an active goal does change it
+    g2 = td[(*obs, "goals")].clone()
+    g2[..., 0, 0, 0] += 1.0
+    with torch.no_grad():
+        moved = ac(_with(td, (*obs, "goals"), g2))
+    assert not torch.allclose(moved["agents", "state_value"], ref["agents", "state_value"])
+
+
+def test_deterministic_mode_takes_the_most_probable_bin(setup):
+    _, td, ac = setup
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = ac(td.clone())
+    for name in ("linear", "angular"):
+        assert torch.equal(out["agents", "action", name], out["agents", "params", name, "logits"].argmax(-1))
+
+
+def test_gradients_reach_the_shared_trunk_from_both_heads(setup):
+    _, td, ac = setup
+    out = ac(td.clone())
+    trunk = ac.module[0].module.trunk[0].weight
+    lp = out["agents", "action", "linear_log_prob"].sum()
+    (g_pol,) = torch.autograd.grad(lp, trunk, retain_graph=True)
+    (g_val,) = torch.autograd.grad(out["agents", "state_value"].sum(), trunk)
+    assert g_pol.abs().sum() > 0 and g_val.abs().sum() > 0
+
+
+def test_lidar_convolution_wraps_around():
+    from mrta.models.policy import Encoder, ModelConfig
+
+    shapes = ObservationShapes(history=1, goals=1, robots=2, lidar_bins=16, claimed_flags=False)
+    enc = Encoder(shapes, ModelConfig(lidar_channels=(1,), lidar_kernel=3, lidar_pool=0))
+    conv = enc.lidar[0]
+    assert conv.padding_mode == "circular"
+    x = torch.zeros(1, 2, 16)
+    x[0, 0, 15] = 1.0  # the last beam is a neighbour of the first
+    with torch.no_grad():
+        conv.weight.fill_(1.0)
+        conv.bias.zero_()
+        y = conv(x)
+    assert y[0, 0, 0].item() == 1.0  # output 0 (beams 15, 0, 1) sees beam 15
