@@ -78,6 +78,7 @@ class MultiRobotEnv(EnvBase):
         agents = Composite(
             observation=Composite(obs, shape=(B, R), device=dev),
             active=flag(R, 1),
+            slot_active=flag(R, 1),
             collision=flag(R, 1),
             reached_goal=flag(R, 1),
             claimed_goal=Unbounded(shape=(B, R, 1), dtype=torch.int64, device=dev),
@@ -259,6 +260,7 @@ class MultiRobotEnv(EnvBase):
             {
                 "observation": TensorDict(obs, batch_size=(B, R)),
                 "active": (w.robot_active & ~w.robot_done).unsqueeze(-1),
+                "slot_active": w.robot_active.unsqueeze(-1),
                 "claimed_goal": claimed_goal.unsqueeze(-1),
             },
             batch_size=(B, R),

@@ -8,20 +8,19 @@ silently falls back to a default.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 
+from mrta.config import ConfigError, build, merge, nest, to_dict
+
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario field is unknown, of the wrong type, or out of range."""
 
 
@@ -229,32 +228,22 @@ class ScenarioSpec:
 
     def replace(self, **overrides: Any) -> ScenarioSpec:
         """A copy with ``section.key=value`` (or whole-section dict) overrides, re-validated."""
-        return from_dict(_merge(to_dict(self), _nest(overrides)))
+        return from_dict(merge(to_dict(self), nest(overrides), replace=("terms",)))
 
 
 # -- loading --------------------------------------------------------------------------------
-
-
-def to_dict(spec: Any) -> dict[str, Any]:
-    """The spec as plain nested dicts and lists (YAML-ready)."""
-
-    def plain(v: Any) -> Any:
-        if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, tuple):
-            return list(v)
-        if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
-        return v
-
-    return plain(spec)
 
 
 def from_dict(data: dict[str, Any]) -> ScenarioSpec:
     """Build and validate a spec from nested dicts; missing keys take their defaults."""
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario must be a mapping, got {type(data).__name__}")
-    return _build(ScenarioSpec, data, "").validate()
+    try:
+        return build(ScenarioSpec, data, "").validate()
+    except ScenarioError:
+        raise
+    except ConfigError as e:
+        raise ScenarioError(str(e)) from None
 
 
 def load_scenario(scenario: str | Path | dict[str, Any] | ScenarioSpec, **overrides: Any) -> ScenarioSpec:
@@ -276,89 +265,7 @@ def load_scenario(scenario: str | Path | dict[str, Any] | ScenarioSpec, **overri
         with open(path) as f:
             base = yaml.safe_load(f) or {}
         base.setdefault("name", path.stem)
-    return from_dict(_merge(base, _nest(overrides)))
-
-
-def _nest(flat: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in flat.items():
-        parts = key.split(".")
-        node = out
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict) and k != "terms":
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
-def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        where = prefix.rstrip(".") or "scenario"
-        raise ScenarioError(f"unknown key {prefix}{unknown[0]!r} in {where} (allowed: {sorted(names)})")
-    kwargs = {}
-    for name, value in data.items():
-        kwargs[name] = _coerce(value, hints[name], f"{prefix}{name}")
-    return cls(**kwargs)
-
-
-def _coerce(value: Any, tp: Any, key: str) -> Any:
-    origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{key} must be a mapping, got {value!r}")
-        return _build(tp, value, key + ".")
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _coerce(value, inner, key)
-    if origin is Literal:
-        if value not in typing.get_args(tp):
-            raise ScenarioError(f"{key} must be one of {list(typing.get_args(tp))}, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple) or len(value) != 2:
-            raise ScenarioError(f"{key} must be a [low, high] pair, got {value!r}")
-        lo, hi = (_coerce(v, float, key) for v in value)
-        if lo > hi:
-            raise ScenarioError(f"{key} must have low <= high, got {value!r}")
-        return (lo, hi)
-    if origin is dict:
-        if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
-            raise ScenarioError(f"{key} must map names to mappings, got {value!r}")
-        return {str(k): dict(v) for k, v in value.items()}
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{key} must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{key} must be an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ScenarioError(f"{key} must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ScenarioError(f"{key} must be finite, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{key} must be a string, got {value!r}")
-        return value
-    raise TypeError(f"unsupported field type {tp} for {key}")  # a bug in this module
+    return from_dict(merge(base, nest(overrides), replace=("terms",)))
 
 
 def _check_ranges(s: ScenarioSpec) -> None:

@@ -1,0 +1,41 @@
+# Smoke preset: two tiny iterations, well under a minute on a 2-core CPU (used by the tests).
+exp_name: smoke               # runs/<exp_name>/
+runs_dir: runs                # parent of run directories
+resume: none                  # none | auto | path/to/checkpoint.pt
+seed: 0                       # seeds everything
+device: cpu                   # cpu | cuda[:N]
+env:
+  scenario: single            # one robot, one goal, empty arena
+  overrides: {episode: {t_max: 2.0}}  # 20-step episodes, so a smoke run sees episodes end
+  num_envs: 8                 # arenas
+  compile: false              # no compilation: the run is too short to pay for it
+collector:
+  num_workers: 0              # in-process collection
+  frames_per_batch: 256       # environment steps per batch
+  total_frames: 512           # two iterations
+  threads_per_worker: 1       # torch threads per worker process
+model:
+  preset: default             # default | paper
+ppo:
+  loss: ClipPPOLoss           # the loss module
+  loss_kwargs: {}             # its extra keyword arguments
+  gamma: 0.99                 # discount
+  lmbda: 0.95                 # GAE lambda
+  epochs: 2                   # passes over each batch
+  minibatch_size: 128         # acting agent-steps per gradient step
+  lr: 0.0003                  # Adam learning rate
+  lr_decay: 1.0               # lr factor per lr_decay_steps
+  lr_decay_steps: 1000        # optimizer steps per lr_decay factor
+  max_grad_norm: 0.5          # gradient clipping
+  clip_epsilon: 0.2           # PPO clip range
+  critic_coeff: 0.5           # value loss weight
+  entropy_coeff: 0.01         # entropy bonus weight
+  normalize_advantage: true   # standardize advantages
+logger:
+  backend: csv                # csv | wandb | tensorboard | none
+  wandb_mode: offline         # offline | online | disabled
+  wandb_project: mrta         # wandb project
+  progress_bar: false         # no bar in tests
+checkpoint:
+  every_frames: 256           # a checkpoint every iteration
+  keep_last: 2                # periodic checkpoints kept

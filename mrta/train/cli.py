@@ -1,0 +1,35 @@
+"""``mrta-train`` / ``python scripts/train.py preset=smoke exp_name=NAME [key=value ...]``."""
+
+from __future__ import annotations
+
+import sys
+
+from mrta.config import ConfigError
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__.strip())
+        print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
+        return 0
+    from mrta.train.config import load_train_config
+    from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
+
+    try:
+        cfg = load_train_config(args)
+        run_dir, resume_from = prepare_run_dir(cfg)
+    except (ConfigError, FileExistsError, FileNotFoundError) as e:
+        print(f"mrta-train: error: {e}", file=sys.stderr)
+        return 2
+    try:
+        counters = Trainer(cfg, run_dir, resume_from=resume_from).run()
+    except TrainingDiverged as e:
+        print(f"mrta-train: stopped: {e}", file=sys.stderr)
+        return 3
+    print(f"done: {counters.frames} frames, {counters.iterations} iterations, run in {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""Training configuration: YAML presets under ``configs/train/`` plus ``key=value`` overrides.
+
+``load_train_config(["preset=smoke", "exp_name=x", "ppo.lr=3e-4"])`` reads the preset, applies
+the overrides (values parsed as YAML scalars, so ``3e-4``, ``true`` and ``[64, 64]`` work),
+and validates everything, the scenario included, before anything is created on disk: a bad
+key or value raises ``ConfigError`` naming it.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from mrta.config import ConfigError, build, merge, nest, to_dict
+
+TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    scenario: str = "full"
+    """Scenario name under configs/scenarios/ or a YAML path."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Scenario overrides, e.g. {robots: {count: 1}} or env.overrides.robots.count=1."""
+    num_envs: int = 64
+    """Arenas per environment (per collector worker)."""
+    compile: bool = True
+    """torch.compile the simulator kernels (a few seconds once per process)."""
+
+
+@dataclass(frozen=True)
+class CollectorConfig:
+    num_workers: int = 0
+    """0: collect in the training process (Collector); N >= 1: N worker processes (MultiSyncCollector)."""
+    frames_per_batch: int = 4096
+    """Environment steps per batch, all workers together (each env step holds every robot)."""
+    total_frames: int = 10_000_000
+    """Environment steps to train for."""
+    threads_per_worker: int = 1
+    """torch threads in each worker process."""
+
+
+@dataclass(frozen=True)
+class ModelCfg:
+    preset: Literal["default", "paper"] = "default"
+    """Network size preset (mrta.models.PRESETS)."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    loss: str = "ClipPPOLoss"
+    """ClipPPOLoss, KLPENPPOLoss, PPOLoss, A2CLoss, or a LossModule as package.module:Class."""
+    loss_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra keyword arguments for the loss module."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lmbda: float = 0.95
+    """GAE lambda."""
+    epochs: int = 4
+    """Passes over each batch."""
+    minibatch_size: int = 4096
+    """Active agent-steps per gradient step."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    lr_decay: float = 1.0
+    """Multiply the learning rate by this every lr_decay_steps optimizer steps (continuously)."""
+    lr_decay_steps: int = 1000
+    """Optimizer steps per lr_decay factor."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+    clip_epsilon: float = 0.2
+    """PPO clip range (ClipPPOLoss)."""
+    critic_coeff: float = 0.5
+    """Value loss weight (c1)."""
+    entropy_coeff: float = 0.01
+    """Entropy bonus weight (c2)."""
+    normalize_advantage: bool = True
+    """Standardize advantages per minibatch."""
+
+
+@dataclass(frozen=True)
+class LoggerConfig:
+    backend: Literal["csv", "wandb", "tensorboard", "none"] = "csv"
+    """Where metrics go (torchrl loggers); wandb is offline unless wandb_mode says otherwise."""
+    wandb_mode: Literal["offline", "online", "disabled"] = "offline"
+    """wandb mode."""
+    wandb_project: str = "mrta"
+    """wandb project."""
+    progress_bar: bool = True
+    """A tqdm bar with frames, fps and success rate."""
+
+
+@dataclass(frozen=True)
+class CheckpointConfig:
+    every_frames: int = 500_000
+    """Write a checkpoint every this many environment steps (and at the end)."""
+    keep_last: int = 3
+    """Periodic checkpoints kept (the best by success rate is kept apart)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    exp_name: str = "run"
+    """Names runs/<exp_name>/."""
+    runs_dir: str = "runs"
+    """Parent directory of run directories."""
+    resume: str = "none"
+    """none | auto (latest checkpoint of runs/<exp_name>) | a checkpoint path."""
+    seed: int = 0
+    """Seeds torch, the environments and the collector."""
+    device: str = "cpu"
+    """Where the model trains and the environments run."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    model: ModelCfg = field(default_factory=ModelCfg)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+
+
+_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Range checks, the scenario included; returns ``cfg``."""
+    from mrta.envs import load_scenario
+
+    def need(ok: bool, key: str, msg: str) -> None:
+        if not ok:
+            raise ConfigError(f"{key} {msg}")
+
+    need(bool(_NAME.match(cfg.exp_name)), "exp_name", f"must be letters, digits, '_', '-' or '.', got {cfg.exp_name!r}")
+    need(cfg.env.num_envs >= 1, "env.num_envs", f"must be >= 1, got {cfg.env.num_envs}")
+    c = cfg.collector
+    need(c.num_workers >= 0, "collector.num_workers", f"must be >= 0, got {c.num_workers}")
+    need(c.threads_per_worker >= 1, "collector.threads_per_worker", f"must be >= 1, got {c.threads_per_worker}")
+    n_env = cfg.env.num_envs * max(1, c.num_workers)
+    need(c.frames_per_batch >= n_env and c.frames_per_batch % n_env == 0, "collector.frames_per_batch",
+         f"must be a positive multiple of env.num_envs x workers = {n_env}, got {c.frames_per_batch}")
+    need(c.total_frames >= c.frames_per_batch, "collector.total_frames",
+         f"must be >= collector.frames_per_batch = {c.frames_per_batch}, got {c.total_frames}")
+    p = cfg.ppo
+    need(0 < p.gamma <= 1, "ppo.gamma", f"must be in (0, 1], got {p.gamma}")
+    need(0 <= p.lmbda <= 1, "ppo.lmbda", f"must be in [0, 1], got {p.lmbda}")
+    need(p.epochs >= 1, "ppo.epochs", f"must be >= 1, got {p.epochs}")
+    need(p.minibatch_size >= 1, "ppo.minibatch_size", f"must be >= 1, got {p.minibatch_size}")
+    need(p.lr > 0, "ppo.lr", f"must be > 0, got {p.lr}")
+    need(0 < p.lr_decay <= 1, "ppo.lr_decay", f"must be in (0, 1], got {p.lr_decay}")
+    need(p.lr_decay_steps >= 1, "ppo.lr_decay_steps", f"must be >= 1, got {p.lr_decay_steps}")
+    need(p.max_grad_norm > 0, "ppo.max_grad_norm", f"must be > 0, got {p.max_grad_norm}")
+    need(p.clip_epsilon > 0, "ppo.clip_epsilon", f"must be > 0, got {p.clip_epsilon}")
+    need(p.critic_coeff >= 0, "ppo.critic_coeff", f"must be >= 0, got {p.critic_coeff}")
+    need(p.entropy_coeff >= 0, "ppo.entropy_coeff", f"must be >= 0, got {p.entropy_coeff}")
+    k = cfg.checkpoint
+    need(k.every_frames >= 1, "checkpoint.every_frames", f"must be >= 1, got {k.every_frames}")
+    need(k.keep_last >= 1, "checkpoint.keep_last", f"must be >= 1, got {k.keep_last}")
+    need(cfg.device == "cpu" or cfg.device.startswith("cuda"), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
+    from mrta.train.losses import loss_class
+
+    loss_class(p.loss)
+    try:
+        load_scenario(cfg.env.scenario, **cfg.env.overrides)
+    except ConfigError as e:
+        raise ConfigError(f"env: {e}") from None
+    return cfg
+
+
+def parse_overrides(args: list[str]) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` to ``{"a.b": 1, "c": "x"}``; values are YAML scalars or lists."""
+    out: dict[str, Any] = {}
+    for arg in args:
+        key, eq, raw = arg.partition("=")
+        if not eq or not key:
+            raise ConfigError(f"argument {arg!r} is not key=value")
+        try:
+            out[key] = yaml.safe_load(raw) if raw else ""
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
+    return out
+
+
+def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
+    """The preset named by ``preset=`` (default ``default``) with the other overrides on top."""
+    flat = parse_overrides(args) if isinstance(args, list) else dict(args)
+    preset = flat.pop("preset", "default")
+    path = Path(preset) if str(preset).endswith((".yaml", ".yml")) else TRAIN_DIR / f"{preset}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in TRAIN_DIR.glob("*.yaml"))
+        raise ConfigError(f"preset {preset!r}: no file {path} (shipped: {known})")
+    with open(path) as f:
+        base = yaml.safe_load(f) or {}
+    data = merge(base, nest(flat))
+    return validate(build(TrainConfig, data))
+
+
+def config_to_yaml(cfg: TrainConfig) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)

@@ -1,0 +1,93 @@
+"""Loss modules by name: torchrl's PPO family, A2C (with a fix for composite actions), or any
+``LossModule`` given as ``package.module:Class``.
+
+The trainer sums every output key that starts with ``loss`` (torchrl's convention), so
+swapping the loss needs no code change.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import A2CLoss, ClipPPOLoss, KLPENPPOLoss, LossModule, PPOLoss
+
+from mrta.config import ConfigError
+
+
+class CompositeA2CLoss(A2CLoss):
+    """``A2CLoss`` for a policy with several action heads.
+
+    torchrl 0.15's ``A2CLoss`` puts the (list-valued) action key into a set of in-keys and
+    draws ``rsample`` for its entropy estimate; with a ``CompositeDistribution`` of
+    categoricals both fail. Here the in-keys take each action key, and the entropy is the sum
+    of the heads' exact entropies.
+    """
+
+    @property
+    def in_keys(self) -> list:
+        actions = self.tensor_keys.action
+        keys = list(actions) if isinstance(actions, list) else [actions]
+        keys += [("next", self.tensor_keys.reward), ("next", self.tensor_keys.done), ("next", self.tensor_keys.terminated)]
+        keys += [*self.actor_network.in_keys, *[("next", k) for k in self.actor_network.in_keys]]
+        if self.critic_coeff is not None:
+            keys += self.critic_network.in_keys
+        return list(dict.fromkeys(keys))
+
+    def get_entropy_bonus(self, dist: torch.distributions.Distribution) -> torch.Tensor:
+        entropy = dist.entropy()
+        if isinstance(entropy, TensorDictBase):
+            entropy = sum(entropy.values(True, True))
+        return entropy.unsqueeze(-1)
+
+
+LOSSES: dict[str, type[LossModule]] = {
+    "ClipPPOLoss": ClipPPOLoss,
+    "KLPENPPOLoss": KLPENPPOLoss,
+    "PPOLoss": PPOLoss,
+    "A2CLoss": CompositeA2CLoss,
+}
+
+
+def loss_class(name: str) -> type[LossModule]:
+    """The class for ``ppo.loss``: a name of ``LOSSES`` or ``package.module:Class``."""
+    if name in LOSSES:
+        return LOSSES[name]
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as e:
+            raise ConfigError(f"ppo.loss: cannot import {name!r} ({e})") from None
+        if not (isinstance(cls, type) and issubclass(cls, LossModule)):
+            raise ConfigError(f"ppo.loss: {name!r} is not a torchrl LossModule")
+        return cls
+    raise ConfigError(f"ppo.loss: unknown loss {name!r} (known: {sorted(LOSSES)}, or 'package.module:Class')")
+
+
+def make_loss(name: str, actor, critic, *, ppo: Any) -> LossModule:
+    """The configured loss over the agent keys, with the PPO coefficients where they apply."""
+    cls = loss_class(name)
+    kwargs: dict[str, Any] = {"entropy_coeff": ppo.entropy_coeff, "critic_coeff": ppo.critic_coeff}
+    if issubclass(cls, PPOLoss):
+        kwargs["normalize_advantage"] = ppo.normalize_advantage
+    if issubclass(cls, ClipPPOLoss):
+        kwargs["clip_epsilon"] = ppo.clip_epsilon
+    kwargs.update(ppo.loss_kwargs)
+    try:
+        loss = cls(actor, critic, **kwargs)
+    except TypeError as e:
+        raise ConfigError(f"ppo.loss_kwargs: {cls.__name__} rejected its arguments ({e})") from None
+    if issubclass(cls, A2CLoss):  # PPO losses read the action keys off the actor; A2C does not
+        loss.set_keys(action=list(actor.dist_sample_keys))
+    loss.set_keys(
+        value=("agents", "state_value"),
+        advantage=("agents", "advantage"),
+        value_target=("agents", "value_target"),
+        reward=("agents", "reward"),
+        done=("agents", "done"),
+        terminated=("agents", "terminated"),
+    )
+    return loss

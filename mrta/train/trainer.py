@@ -1,0 +1,269 @@
+"""PPO for the multi-robot policy: collect, GAE over the agent entries, minibatch updates.
+
+The whole algorithm is ``Trainer.run``: per iteration, collect a batch of ``[arenas, T]``
+environment steps with ``R`` robots each; compute GAE per robot (``("agents", ...)`` keys,
+per-robot ``done``/``terminated``, so a robot that parked on a goal stops bootstrapping);
+keep only the agent-steps where the robot was acting (inactive slots and parked robots never
+reach the loss); run ``epochs`` passes of shuffled minibatches through the configured loss,
+summing every ``loss*`` output; clip gradients, step Adam and the learning-rate schedule;
+push the new weights to the collector; log and checkpoint.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import set_composite_lp_aggregate
+from torchrl.objectives.value import GAE
+
+from mrta.collectors import EnvFactory, make_collector
+from mrta.collectors.factory import EPISODE_REWARD
+from mrta.config import to_dict
+from mrta.models import ObservationShapes, make_actor_critic
+from mrta.train.checkpoint import CheckpointManager, load
+from mrta.train.config import TrainConfig, config_to_yaml
+from mrta.train.logging import MetricLogger
+from mrta.train.losses import make_loss
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss or a parameter became NaN or infinite."""
+
+
+@dataclass
+class Counters:
+    frames: int = 0
+    """Environment steps collected (each holds every robot)."""
+    agent_steps: int = 0
+    """Acting agent-steps trained on."""
+    iterations: int = 0
+    updates: int = 0
+    """Optimizer steps."""
+    best_success: float = -1.0
+
+
+def episode_stats(data: TensorDictBase) -> dict[str, float]:
+    """Outcomes of the episodes that ended in this batch, and the mean of each reward term."""
+    nxt = data["next"]
+    done = nxt["done"].squeeze(-1)  # [N, T]
+    out: dict[str, float] = {}
+    n = int(done.sum())
+    active_slot = nxt["agents", "slot_active"].squeeze(-1)  # [N, T, R] robots in the episode
+    if n:
+        collided = nxt["agents", "collision"].squeeze(-1).any(-1)
+        out["episodes"] = n
+        out["success_rate"] = float(nxt["success"].squeeze(-1)[done].float().mean())
+        out["collision_rate"] = float(collided[done].float().mean())
+        out["timeout_rate"] = float(nxt["truncated"].squeeze(-1)[done].float().mean())
+        ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
+        used = active_slot[done]
+        out["episode_reward"] = float(ep_reward[used].mean()) if used.any() else 0.0
+        for r in range(ep_reward.shape[-1]):
+            if used[:, r].any():
+                out[f"episode_reward/robot_{r}"] = float(ep_reward[:, r][used[:, r]].mean())
+    acting = data["agents", "active"].squeeze(-1)
+    terms = nxt["agents", "reward_terms"]
+    for name in terms.keys():
+        out[f"reward_terms/{name}"] = float(terms[name].squeeze(-1)[acting].mean()) if acting.any() else 0.0
+    return out
+
+
+class Trainer:
+    """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
+        set_composite_lp_aggregate(False).set()
+        self.cfg, self.run_dir = cfg, run_dir
+        self.callbacks = list(callbacks)
+        self.device = torch.device(cfg.device)
+        self._seed(cfg.seed)
+        self.env_factory = EnvFactory(
+            cfg.env.scenario, cfg.env.overrides, cfg.env.num_envs, cfg.device, cfg.env.compile
+        )
+        probe = EnvFactory(cfg.env.scenario, cfg.env.overrides, 1, cfg.device, False)()
+        self.shapes = ObservationShapes.from_spec(probe.observation_spec)
+        self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec)
+        self.model.to(self.device)
+        probe.close()
+        self.policy = self.model.get_policy_operator()
+        self.critic = self.model.get_value_operator()
+        self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo)
+        self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=self.critic, average_gae=False)
+        self.gae.set_keys(
+            value=("agents", "state_value"),
+            advantage=("agents", "advantage"),
+            value_target=("agents", "value_target"),
+            reward=("agents", "reward"),
+            done=("agents", "done"),
+            terminated=("agents", "terminated"),
+        )
+        self.optim = torch.optim.Adam(self.model.parameters(), lr=cfg.ppo.lr)
+        decay, steps = cfg.ppo.lr_decay, cfg.ppo.lr_decay_steps
+        self.sched = torch.optim.lr_scheduler.LambdaLR(self.optim, lambda s: decay ** (s / steps))
+        self.counters = Counters()
+        self.ckpt = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last)
+        self.curriculum_state: dict[str, Any] | None = None
+        if resume_from is not None:
+            self.load_state(load(resume_from))
+        self.collector = make_collector(
+            self.env_factory,
+            self.policy,
+            num_workers=cfg.collector.num_workers,
+            frames_per_batch=cfg.collector.frames_per_batch,
+            device=cfg.device,
+            seed=cfg.seed + self.counters.iterations,
+            threads_per_worker=cfg.collector.threads_per_worker,
+        )
+        self.logger = MetricLogger(cfg, run_dir)
+
+    @staticmethod
+    def _seed(seed: int) -> None:
+        random.seed(seed)
+        np.random.seed(seed % 2**32)
+        torch.manual_seed(seed)
+
+    # -- checkpoint state ----------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optim.state_dict(),
+            "scheduler": self.sched.state_dict(),
+            "loss": self.loss.state_dict(),
+            "counters": dict(self.counters.__dict__),
+            "rng": {"torch": torch.get_rng_state(), "numpy": torch.from_numpy(np.random.get_state()[1].astype(np.int64)),
+                    "python": torch.tensor(random.getstate()[1], dtype=torch.int64)},
+            "config": to_dict(self.cfg),
+            "curriculum": self.curriculum_state,
+            "observation_shapes": dict(self.shapes.__dict__),
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.model.load_state_dict(state["model"])
+        self.optim.load_state_dict(state["optimizer"])
+        self.sched.load_state_dict(state["scheduler"])
+        self.loss.load_state_dict(state["loss"])
+        self.counters = Counters(**state["counters"])
+        torch.set_rng_state(state["rng"]["torch"])
+        np_state = np.random.get_state()
+        np.random.set_state((np_state[0], state["rng"]["numpy"].numpy().astype(np.uint32), *np_state[2:]))
+        py = random.getstate()
+        random.setstate((py[0], tuple(int(x) for x in state["rng"]["python"]), py[2]))
+        self.curriculum_state = state.get("curriculum")
+
+    # -- the algorithm -------------------------------------------------------------------------
+    def update(self, data: TensorDictBase) -> dict[str, float]:
+        """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
+        p = self.cfg.ppo
+        with torch.no_grad():
+            self.gae(data)
+        agents = data["agents"]
+        acting = agents["active"].squeeze(-1)
+        flat = agents[acting]  # [n] agent-steps where the robot was driving
+        batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
+        n = batch.shape[0]
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(p.epochs):
+            for idx in torch.randperm(n, device=batch.device).split(p.minibatch_size):
+                out = self.loss(batch[idx])
+                total = sum(v for k, v in out.items() if k.startswith("loss"))
+                if not torch.isfinite(total):
+                    bad = [k for k, v in out.items() if k.startswith("loss") and not torch.isfinite(v).all()]
+                    raise TrainingDiverged(
+                        f"non-finite loss at iteration {self.counters.iterations} ({', '.join(bad)}); "
+                        f"the last good checkpoint in {self.ckpt.dir} is untouched"
+                    )
+                self.optim.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), p.max_grad_norm)
+                self.optim.step()
+                self.sched.step()
+                self.counters.updates += 1
+                for k, v in out.items():
+                    if v.numel() == 1:
+                        sums[k] = sums.get(k, 0.0) + float(v)
+                sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
+                count += 1
+        for name, param in self.model.named_parameters():
+            if not torch.isfinite(param).all():
+                raise TrainingDiverged(
+                    f"parameter {name} became non-finite at iteration {self.counters.iterations}; "
+                    f"the last good checkpoint in {self.ckpt.dir} is untouched"
+                )
+        self.counters.agent_steps += n
+        metrics = {f"train/{k}": v / max(count, 1) for k, v in sums.items()}
+        metrics["train/lr"] = self.optim.param_groups[0]["lr"]
+        metrics["train/agent_steps_in_batch"] = n
+        return metrics
+
+    def run(self) -> Counters:
+        cfg = self.cfg
+        every = cfg.checkpoint.every_frames
+        next_ckpt = (self.counters.frames // every + 1) * every
+        self.logger.start(self.counters.frames, cfg.collector.total_frames)
+        t_last = time.perf_counter()
+        try:
+            for data in self.collector:
+                data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
+                frames = data.numel()
+                stats = episode_stats(data)
+                metrics = self.update(data)
+                self.collector.update_policy_weights_()
+                self.counters.frames += frames
+                self.counters.iterations += 1
+                now = time.perf_counter()
+                metrics.update({f"train/{k}": v for k, v in stats.items()})
+                metrics["train/fps"] = frames / (now - t_last)
+                metrics["train/agent_fps"] = metrics["train/agent_steps_in_batch"] / (now - t_last)
+                metrics["train/frames"] = self.counters.frames
+                t_last = now
+                for cb in self.callbacks:
+                    cb(self, data, metrics)
+                self.logger.log(metrics, self.counters.frames)
+                success = stats.get("success_rate")
+                best = success is not None and success > self.counters.best_success
+                if best:
+                    self.counters.best_success = success
+                done = self.counters.frames >= cfg.collector.total_frames
+                periodic = self.counters.frames >= next_ckpt or done
+                if periodic:
+                    next_ckpt = (self.counters.frames // every + 1) * every
+                if periodic or best:
+                    self.ckpt.save(self.state(), self.counters.frames, periodic=periodic, best=best)
+                if done:
+                    break
+        finally:
+            self.collector.shutdown()
+            self.logger.close()
+        return self.counters
+
+
+def prepare_run_dir(cfg: TrainConfig) -> tuple[Path, Path | None]:
+    """The run directory and the checkpoint to resume from; never overwrites an existing run."""
+    run_dir = Path(cfg.runs_dir) / cfg.exp_name
+    if cfg.resume == "none":
+        if run_dir.exists():
+            raise FileExistsError(
+                f"run directory {run_dir} already exists: choose another exp_name, or resume=auto to continue it"
+            )
+        run_dir.mkdir(parents=True)
+        (run_dir / "config.yaml").write_text(config_to_yaml(cfg))
+        return run_dir, None
+    if cfg.resume == "auto":
+        latest = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last).latest()
+        if latest is None:
+            raise FileNotFoundError(f"resume=auto: no checkpoint under {run_dir / 'checkpoints'}")
+        return run_dir, latest
+    path = Path(cfg.resume)
+    if not path.is_file():
+        raise FileNotFoundError(f"resume={cfg.resume}: no such checkpoint")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return run_dir, path
+

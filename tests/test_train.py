@@ -1,0 +1,188 @@
+"""The training pipeline as a user runs it: the real CLI with the smoke preset."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from mrta.config import ConfigError, to_dict
+from mrta.train.checkpoint import CheckpointManager, atomic_save, load
+from mrta.train.cli import main
+from mrta.train.config import TRAIN_DIR, TrainConfig, load_train_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def smoke(tmp_path, *extra):
+    return ["preset=smoke", f"runs_dir={tmp_path}", *extra]
+
+
+def test_smoke_preset_runs_from_the_command_line(tmp_path):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "train.py"), *smoke(tmp_path, "exp_name=cli")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    run = tmp_path / "cli"
+    assert (run / "config.yaml").is_file()
+    assert (run / "checkpoints" / "last.pt").is_file()
+    csv = list(run.rglob("*.csv"))
+    names = {p.stem for p in csv}
+    assert {"train/loss_objective", "train/success_rate", "train/fps", "train/lr"} <= {
+        str(p.relative_to(run / "logs" / "scalars").with_suffix("")) for p in csv
+    }, names
+    state = load(run / "checkpoints" / "last.pt")
+    assert state["counters"]["frames"] == 512 and state["counters"]["iterations"] == 2
+
+
+@pytest.mark.parametrize("loss", ["ClipPPOLoss", "KLPENPPOLoss", "PPOLoss", "A2CLoss"])
+def test_each_loss_runs_two_iterations(tmp_path, loss):
+    assert main(smoke(tmp_path, f"exp_name={loss}", f"ppo.loss={loss}")) == 0
+    state = load(tmp_path / loss / "checkpoints" / "last.pt")
+    assert state["counters"]["iterations"] == 2 and state["counters"]["updates"] > 0
+
+
+def first_losses(tmp_path, name):
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, f"exp_name={name}", "collector.total_frames=256"))
+    run_dir, _ = prepare_run_dir(cfg)
+    seen = []
+    Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)]).run()
+    return seen[0]
+
+
+def test_same_seed_same_first_iteration(tmp_path):
+    a, b = first_losses(tmp_path, "a"), first_losses(tmp_path, "b")
+    for key in ("train/loss_objective", "train/loss_critic", "train/loss_entropy"):
+        assert a[key] == b[key], key
+
+
+def test_resume_continues_counters_optimizer_and_lr(tmp_path):
+    args = smoke(tmp_path, "exp_name=res", "ppo.lr_decay=0.5", "ppo.lr_decay_steps=2")
+    assert main(args) == 0
+    first = load(tmp_path / "res" / "checkpoints" / "last.pt")
+    assert main(smoke(tmp_path, "exp_name=res", "ppo.lr_decay=0.5", "ppo.lr_decay_steps=2",
+                      "resume=auto", "collector.total_frames=1024")) == 0
+    second = load(tmp_path / "res" / "checkpoints" / "last.pt")
+    assert second["counters"]["frames"] == 1024 and second["counters"]["iterations"] == 4
+    assert second["counters"]["updates"] == 2 * first["counters"]["updates"]
+    assert second["scheduler"]["last_epoch"] == 2 * first["scheduler"]["last_epoch"]
+    lr = second["optimizer"]["param_groups"][0]["lr"]
+    assert lr == pytest.approx(3e-4 * 0.5 ** (second["counters"]["updates"] / 2))
+    assert second["optimizer"]["state"][0]["step"] == 2 * first["optimizer"]["state"][0]["step"]
+
+
+def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
+    assert main(smoke(tmp_path, "exp_name=keep")) == 0
+    marker = tmp_path / "keep" / "checkpoints" / "last.pt"
+    before = marker.stat().st_mtime_ns
+    assert main(smoke(tmp_path, "exp_name=keep")) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert marker.stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize(
+    "arg, match",
+    [
+        ("ppo.lrr=1", r"unknown key ppo.'lrr'"),
+        ("ppo.lr=fast", r"ppo.lr must be a number"),
+        ("ppo.gamma=1.5", r"ppo.gamma must be in"),
+        ("collector.frames_per_batch=100", r"collector.frames_per_batch must be a positive multiple"),
+        ("env.overrides.robots.count=9", r"env: robots.count"),
+        ("preset=nope", r"preset 'nope'"),
+        ("ppo.loss=NoSuchLoss", r"unknown loss"),
+        ("justaword", r"not key=value"),
+    ],
+)
+def test_bad_config_exits_nonzero_and_creates_nothing(tmp_path, capsys, arg, match):
+    args = [arg, f"runs_dir={tmp_path}"] if arg.startswith("preset=") else [*smoke(tmp_path, "exp_name=bad"), arg]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and re.search(match, err), err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_unknown_loss_is_a_config_error():
+    from mrta.train.losses import loss_class
+
+    with pytest.raises(ConfigError, match="unknown loss"):
+        loss_class("NoSuchLoss")
+
+
+def test_nan_guard_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path):
+    from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, "exp_name=nan", "collector.total_frames=768", "ppo.epochs=1", "ppo.minibatch_size=512"))
+    run_dir, _ = prepare_run_dir(cfg)
+
+    class Poisoned(torch.nn.Module):
+        """The real loss, with a NaN objective from its second call on."""
+
+        def __init__(self, loss):
+            super().__init__()
+            self.inner, self.calls = loss, 0
+
+        def forward(self, batch):
+            out = self.inner(batch)
+            self.calls += 1
+            if self.calls > 1:
+                out["loss_objective"] = out["loss_objective"] * float("nan")
+            return out
+
+    def poison(trainer, data, metrics):
+        if not isinstance(trainer.loss, Poisoned):
+            trainer.loss = Poisoned(trainer.loss)
+
+    with pytest.raises(TrainingDiverged, match="non-finite"):
+        Trainer(cfg, run_dir, callbacks=[poison]).run()
+    state = load(run_dir / "checkpoints" / "last.pt")
+    assert state["counters"]["iterations"] == 2  # the diverged third iteration left nothing
+    assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
+
+
+def test_atomic_save_survives_sigkill_mid_write(tmp_path):
+    target = tmp_path / "ckpt.pt"
+    atomic_save({"x": torch.zeros(3)}, target)
+    code = (
+        "import torch, sys; sys.path.insert(0, %r)\n"
+        "from mrta.train.checkpoint import atomic_save\n"
+        "big = {'x': torch.ones(60_000_000)}\n"
+        "while True: atomic_save(big, %r)\n"
+    ) % (str(ROOT), str(target))
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    time.sleep(4.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    state = load(target)  # either the old or a complete new file
+    assert state["x"].numel() in (3, 60_000_000)
+
+
+def test_checkpoint_manager_keeps_the_last_k(tmp_path):
+    m = CheckpointManager(tmp_path, keep_last=2)
+    for f in (100, 200, 300):
+        m.save({"f": torch.tensor(f)}, f, periodic=True, best=f == 200)
+    assert [p.name for p in m.periodic()] == ["ckpt_000000000200.pt", "ckpt_000000000300.pt"]
+    assert load(m.latest())["f"] == 300 and load(tmp_path / "best.pt")["f"] == 200
+
+
+def test_presets_spell_out_every_key():
+    """default.yaml documents every default; paper.yaml follows Table 1."""
+    import yaml
+
+    default = load_train_config(["preset=default"])
+    assert to_dict(default) == to_dict(TrainConfig())
+    paper = load_train_config(["preset=paper"]).ppo
+    assert (paper.gamma, paper.epochs, paper.clip_epsilon, paper.critic_coeff, paper.entropy_coeff, paper.lr,
+            paper.lr_decay, paper.lr_decay_steps, paper.minibatch_size) == (0.95, 5, 0.2, 0.5, 0.01, 1e-5, 0.96, 1000, 4096)
+    for path in TRAIN_DIR.glob("*.yaml"):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if line.strip() and not line.strip().startswith("#") and not line.rstrip().endswith(":"):
+                assert "#" in line, f"{path.name}:{n}"
+        yaml.safe_load(path.read_text())
