@@ -151,11 +151,11 @@ def test_atomic_save_survives_sigkill_mid_write(tmp_path):
     target = tmp_path / "ckpt.pt"
     atomic_save({"x": torch.zeros(3)}, target)
     code = (
-        "import torch, sys; sys.path.insert(0, %r)\n"
+        f"import torch, sys; sys.path.insert(0, {str(ROOT)!r})\n"
         "from mrta.train.checkpoint import atomic_save\n"
         "big = {'x': torch.ones(60_000_000)}\n"
-        "while True: atomic_save(big, %r)\n"
-    ) % (str(ROOT), str(target))
+        f"while True: atomic_save(big, {str(target)!r})\n"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code])
     time.sleep(4.0)
     os.kill(proc.pid, signal.SIGKILL)
