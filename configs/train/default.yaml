@@ -6,7 +6,14 @@ seed: 0                       # seeds torch, numpy, the environments and the col
 device: cpu                   # cpu | cuda[:N]
 env:
   scenario: full              # configs/scenarios/<name>.yaml or a path
-  overrides: {}               # scenario overrides, e.g. {robots: {count: 1}}
+  overrides:                  # scenario overrides (configs/scenarios keys)
+    observation:
+      lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
+    reward:
+      terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
+        progress: {weight: 1.0}                  # 10 x metres gained towards the nearest goal
+        obstacle: {weight: 0.2, clip_max: 0.0}   # eq. 6 as a pure penalty (below 0.49 m)
+        time: {weight: 0.1}                      # -0.1 t / T_max: hurry
   num_envs: 64                # arenas per environment
   compile: true               # torch.compile the simulator (seconds once per process)
 collector:

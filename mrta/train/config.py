@@ -24,8 +24,15 @@ TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 class EnvConfig:
     scenario: str = "full"
     """Scenario name under configs/scenarios/ or a YAML path."""
-    overrides: dict[str, Any] = field(default_factory=dict)
-    """Scenario overrides, e.g. {robots: {count: 1}} or env.overrides.robots.count=1."""
+    overrides: dict[str, Any] = field(default_factory=lambda: {
+        "observation": {"lidar_bins": 90},
+        "reward": {"terms": {"progress": {"weight": 1.0}, "obstacle": {"weight": 0.2, "clip_max": 0.0}, "time": {"weight": 0.1}}},
+    })
+    """Scenario overrides, e.g. {robots: {count: 1}} or env.overrides.robots.count=1. By default
+    the lidar is min-pooled to 90 bins (4x faster to train than 360) and the motion reward is
+    potential-based progress plus obstacle and time penalties: the paper's eq. 4-6 pay a
+    positive reward every step, so hovering near a goal beats reaching it (the paper preset
+    keeps them)."""
     num_envs: int = 64
     """Arenas per environment (per collector worker)."""
     compile: bool = True

@@ -95,7 +95,8 @@ class Trainer:
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
         self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo)
-        self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=self.critic, average_gae=False)
+        # values are filled in by ``values()`` for the robots in the episode only
+        self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
         self.gae.set_keys(
             value=("agents", "state_value"),
             advantage=("agents", "advantage"),
@@ -158,10 +159,20 @@ class Trainer:
         self.curriculum_state = state.get("curriculum")
 
     # -- the algorithm -------------------------------------------------------------------------
+    def values(self, root: TensorDictBase) -> None:
+        """``("agents", "state_value")`` for the robots in the episode; 0 for unused slots."""
+        agents = root["agents"]
+        used = agents["slot_active"].squeeze(-1)
+        value = torch.zeros(*used.shape, 1, device=used.device)
+        value[used] = self.critic(TensorDict({"agents": agents[used]}, batch_size=[int(used.sum())]))["agents", "state_value"]
+        agents["state_value"] = value
+
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
         p = self.cfg.ppo
         with torch.no_grad():
+            for root in (data, data["next"]):
+                self.values(root)
             self.gae(data)
         agents = data["agents"]
         acting = agents["active"].squeeze(-1)
@@ -188,7 +199,7 @@ class Trainer:
                 self.counters.updates += 1
                 for k, v in out.items():
                     if v.numel() == 1:
-                        sums[k] = sums.get(k, 0.0) + float(v)
+                        sums[k] = sums.get(k, 0.0) + float(v.detach())
                 sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
                 count += 1
         for name, param in self.model.named_parameters():
