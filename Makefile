@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test test-all lint bench clean
+.PHONY: install test test-all lint bench train clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py
+
+train: $(STAMP)
+	$(PY) scripts/train.py $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

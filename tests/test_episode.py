@@ -147,3 +147,20 @@ def test_goals_stay_until_success_under_on_success():
     env.world.last_success[:] = True
     env.reset()
     assert not torch.equal(env.world.goal_pos[0, 0], g0)
+
+
+def test_step_output_survives_the_partial_reset_that_follows_it():
+    """A collector reads a step's "next" after step_and_maybe_reset: the reset must not edit it."""
+    env = empty_env(num_envs=2, observation={"history": 2})
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(1.27, 1.0)], b=0)  # one full-speed step from its goal
+    place(env, robots=[(2.5, 2.5, 0.0)], goals=[(0.5, 0.5)], b=1)
+    for _ in range(2):
+        step(env, MID, MID)
+    out, nxt = env.step_and_maybe_reset(act(env, MAX, MID))
+    terminal = out["next"]
+    assert terminal["success"][:, 0].tolist() == [True, False]
+    assert terminal["agents", "observation", "time"][0, 0, 0].item() == pytest.approx(0.3)
+    assert terminal["done"][:, 0].tolist() == [True, False]
+    assert terminal["agents", "observation", "goals"][0, 0, 0, 0, 0].item() == pytest.approx(0.27 - 0.026, abs=1e-5)
+    assert terminal["agents", "slot_active"][0, 0, 0].item()
+    assert nxt["agents", "observation", "time"][0, 0, 0].item() == 0.0  # the new episode

@@ -28,8 +28,8 @@ ppo:
   loss_kwargs: {}             # extra keyword arguments of the loss module
   gamma: 0.99                 # discount
   lmbda: 0.95                 # GAE lambda
-  epochs: 4                   # passes over each batch
-  minibatch_size: 4096        # acting agent-steps per gradient step
+  epochs: 8                   # passes over each batch
+  minibatch_size: 1024        # acting agent-steps per gradient step
   lr: 0.0003                  # Adam learning rate
   lr_decay: 1.0               # lr factor per lr_decay_steps optimizer steps (1: constant)
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor

@@ -55,6 +55,10 @@ class Observer:
 
     def reset(self, idx: Tensor, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:
         """Start the history of environments ``idx`` from their current frame (``[n, ...]`` inputs)."""
+        # copy-on-write: the last step's observation still references these buffers
+        self.dist, self.bearing, self.dist0 = self.dist.clone(), self.bearing.clone(), self.dist0.clone()
+        self.prev_dist, self.lidar = self.prev_dist.clone(), self.lidar.clone()
+        self.goals, self.scan = self.goals.clone(), self.scan.clone()
         self.dist[idx], self.bearing[idx], self.dist0[idx], self.prev_dist[idx] = dist, bearing, dist, dist
         lid = self.pool(lidar)
         self.lidar[idx] = lid

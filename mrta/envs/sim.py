@@ -53,6 +53,14 @@ class World:
     LAYOUT_TRIES = 8
     """Layouts drawn for an arena whose robots cannot be placed before giving up."""
 
+    _RESET_STATE = (
+        "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
+        "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
+        "mov_pos", "mov_vel", "mov_target", "mov_r", "mov_active", "time", "episodes_since_layout",
+        "last_success", "has_layout", "arena_size", "t_max", "end_episode", "tolerance", "stage_id",
+    )
+    """State that ``reset`` writes in place (and therefore copies first)."""
+
     def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
         self.spec = spec
         self.B = num_envs
@@ -138,6 +146,10 @@ class World:
         idx = mask.nonzero().squeeze(-1)
         if idx.numel() == 0:
             return
+        # Copy-on-write: the previous step's output may still hold views of these tensors (the
+        # collector reads a step's "next" after the partial reset that follows it).
+        for name in self._RESET_STATE:
+            setattr(self, name, getattr(self, name).clone())
         st = self.pending
         new_stage = self.stage_id[idx] != self.pending_id
         self.arena_size[idx] = st.arena.size

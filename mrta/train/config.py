@@ -67,9 +67,9 @@ class PPOConfig:
     """Discount factor."""
     lmbda: float = 0.95
     """GAE lambda."""
-    epochs: int = 4
+    epochs: int = 8
     """Passes over each batch."""
-    minibatch_size: int = 4096
+    minibatch_size: int = 1024
     """Active agent-steps per gradient step."""
     lr: float = 3e-4
     """Adam learning rate."""
