@@ -186,3 +186,32 @@ def test_presets_spell_out_every_key():
             if line.strip() and not line.strip().startswith("#") and not line.rstrip().endswith(":"):
                 assert "#" in line, f"{path.name}:{n}"
         yaml.safe_load(path.read_text())
+
+
+def test_two_worker_processes(tmp_path):
+    """MultiSyncCollector with shared-memory weight sync, through the real CLI entry point."""
+    assert main(smoke(tmp_path, "exp_name=mw", "collector.num_workers=2", "env.num_envs=4")) == 0
+    state = load(tmp_path / "mw" / "checkpoints" / "last.pt")
+    assert state["counters"]["frames"] == 512
+
+
+@pytest.mark.slow
+def test_learning_check_single_robot_within_ten_minutes(tmp_path):
+    """docs/learning-check.md: the default preset, one robot, one goal, no obstacles; 10 minutes
+    of training, then >= 90% success over 200 deterministic episodes from an unseen seed."""
+    from mrta.collectors import EnvFactory
+    from mrta.train.evaluate import evaluate, load_policy
+
+    cmd = [sys.executable, str(ROOT / "scripts" / "train.py"), "preset=default", "exp_name=learn", f"runs_dir={tmp_path}",
+           "env.scenario=single", "collector.total_frames=20000000", "logger.progress_bar=false",
+           "checkpoint.every_frames=100000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        proc.wait(timeout=600)
+    except subprocess.TimeoutExpired:
+        proc.terminate()  # the 10 minutes are up; last.pt is whatever was written atomically
+        proc.wait()
+    policy, cfg = load_policy(tmp_path / "learn" / "checkpoints" / "last.pt")
+    factory = EnvFactory(cfg.env.scenario, cfg.env.overrides, 50, "cpu", False)
+    report = evaluate(policy, factory, episodes=200, seed=12345)
+    assert report["success_rate"] >= 0.9, report

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import random
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,6 +79,9 @@ def episode_stats(data: TensorDictBase) -> dict[str, float]:
 class Trainer:
     """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains."""
 
+    BEST_WINDOW = 100
+    """``best.pt`` is judged on the success rate of this many most recent episodes."""
+
     def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
         set_composite_lp_aggregate(False).set()
         self.cfg, self.run_dir = cfg, run_dir
@@ -109,6 +113,7 @@ class Trainer:
         decay, steps = cfg.ppo.lr_decay, cfg.ppo.lr_decay_steps
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.optim, lambda s: decay ** (s / steps))
         self.counters = Counters()
+        self.recent: deque[float] = deque(maxlen=self.BEST_WINDOW)  # success of the last episodes
         self.ckpt = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last)
         self.curriculum_state: dict[str, Any] | None = None
         if resume_from is not None:
@@ -238,7 +243,13 @@ class Trainer:
                 for cb in self.callbacks:
                     cb(self, data, metrics)
                 self.logger.log(metrics, self.counters.frames)
-                success = stats.get("success_rate")
+                if "episodes" in stats:
+                    n_ep = int(stats["episodes"])
+                    self.recent.extend([stats["success_rate"]] * n_ep)  # per-episode weight
+                window_full = len(self.recent) == self.recent.maxlen
+                success = sum(self.recent) / len(self.recent) if window_full else None
+                if success is not None:
+                    metrics["train/success_rate_window"] = success
                 best = success is not None and success > self.counters.best_success
                 if best:
                     self.counters.best_success = success
