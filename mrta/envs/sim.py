@@ -107,6 +107,7 @@ class World:
         self._substep = torch.compile(physics.substep, dynamic=False) if spec.sim.compile else physics.substep
         self._static_gap_fn = torch.compile(physics.static_gap, dynamic=True) if spec.sim.compile else physics.static_gap
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
+        self._failed: str | None = None  # the first entity that did not fit, for SpawnError
 
     # -- stages --------------------------------------------------------------------------------
     def set_stage(self, stage: ScenarioSpec, stage_id: int) -> None:

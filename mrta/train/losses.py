@@ -43,6 +43,16 @@ class CompositeA2CLoss(A2CLoss):
         return entropy.unsqueeze(-1)
 
 
+AGENT_KEYS = {
+    "value": ("agents", "state_value"),
+    "advantage": ("agents", "advantage"),
+    "value_target": ("agents", "value_target"),
+    "reward": ("agents", "reward"),
+    "done": ("agents", "done"),
+    "terminated": ("agents", "terminated"),
+}
+"""Per-robot entries for the loss and GAE (``set_keys``): every robot has its own return."""
+
 LOSSES: dict[str, type[LossModule]] = {
     "ClipPPOLoss": ClipPPOLoss,
     "KLPENPPOLoss": KLPENPPOLoss,
@@ -82,12 +92,5 @@ def make_loss(name: str, actor, critic, *, ppo: Any) -> LossModule:
         raise ConfigError(f"ppo.loss_kwargs: {cls.__name__} rejected its arguments ({e})") from None
     if issubclass(cls, A2CLoss):  # PPO losses read the action keys off the actor; A2C does not
         loss.set_keys(action=list(actor.dist_sample_keys))
-    loss.set_keys(
-        value=("agents", "state_value"),
-        advantage=("agents", "advantage"),
-        value_target=("agents", "value_target"),
-        reward=("agents", "reward"),
-        done=("agents", "done"),
-        terminated=("agents", "terminated"),
-    )
+    loss.set_keys(**AGENT_KEYS)
     return loss

@@ -31,7 +31,7 @@ from mrta.models import ObservationShapes, make_actor_critic
 from mrta.train.checkpoint import CheckpointManager, load
 from mrta.train.config import TrainConfig, config_to_yaml
 from mrta.train.logging import MetricLogger
-from mrta.train.losses import make_loss
+from mrta.train.losses import AGENT_KEYS, make_loss
 
 
 class TrainingDiverged(RuntimeError):
@@ -101,14 +101,7 @@ class Trainer:
         self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo)
         # values are filled in by ``values()`` for the robots in the episode only
         self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
-        self.gae.set_keys(
-            value=("agents", "state_value"),
-            advantage=("agents", "advantage"),
-            value_target=("agents", "value_target"),
-            reward=("agents", "reward"),
-            done=("agents", "done"),
-            terminated=("agents", "terminated"),
-        )
+        self.gae.set_keys(**AGENT_KEYS)
         self.optim = torch.optim.Adam(self.model.parameters(), lr=cfg.ppo.lr)
         decay, steps = cfg.ppo.lr_decay, cfg.ppo.lr_decay_steps
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.optim, lambda s: decay ** (s / steps))
