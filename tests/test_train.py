@@ -215,3 +215,30 @@ def test_learning_check_single_robot_within_ten_minutes(tmp_path):
     factory = EnvFactory(cfg.env.scenario, cfg.env.overrides, 50, "cpu", False)
     report = evaluate(policy, factory, episodes=200, seed=12345)
     assert report["success_rate"] >= 0.9, report
+
+
+def test_ppo_critic_reuses_the_actor_trunk_and_still_trains_it(tmp_path):
+    """The PPO loss gets the value head only; its critic loss equals the full critic's and its
+    gradient reaches the shared trunk."""
+    from mrta.train.losses import make_loss
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, "exp_name=share", "collector.total_frames=256"))
+    run_dir, _ = prepare_run_dir(cfg)
+    tr = Trainer(cfg, run_dir)
+    data = next(iter(tr.collector))
+    tr.collector.shutdown()
+    with torch.no_grad():
+        for root in (data, data["next"]):
+            tr.values(root)
+        tr.gae(data)
+    flat = data["agents"][data["agents", "active"].squeeze(-1)]
+    from tensordict import TensorDict
+
+    batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
+    shared = tr.loss(batch.clone())
+    full = make_loss("ClipPPOLoss", tr.policy, tr.critic, ppo=cfg.ppo)(batch.clone())
+    assert torch.allclose(shared["loss_critic"], full["loss_critic"], atol=1e-6)
+    trunk = tr.model.module[0].module.trunk[0].weight
+    (grad,) = torch.autograd.grad(shared["loss_critic"], trunk)
+    assert grad.abs().sum() > 0

@@ -77,9 +77,18 @@ def loss_class(name: str) -> type[LossModule]:
     raise ConfigError(f"ppo.loss: unknown loss {name!r} (known: {sorted(LOSSES)}, or 'package.module:Class')")
 
 
-def make_loss(name: str, actor, critic, *, ppo: Any) -> LossModule:
-    """The configured loss over the agent keys, with the PPO coefficients where they apply."""
+def make_loss(name: str, actor, critic, *, ppo: Any, value_head=None) -> LossModule:
+    """The configured loss over the agent keys, with the PPO coefficients where they apply.
+
+    ``value_head``: the critic without the shared trunk. The PPO losses run the actor, which
+    writes the trunk's output into the batch, before the critic on the same batch, so the
+    critic can read it instead of computing the trunk a second time (half the encoder work
+    per gradient step, and the value gradient still reaches the trunk). Other losses get the
+    full ``critic``.
+    """
     cls = loss_class(name)
+    if value_head is not None and issubclass(cls, PPOLoss):
+        critic = value_head
     kwargs: dict[str, Any] = {"entropy_coeff": ppo.entropy_coeff, "critic_coeff": ppo.critic_coeff}
     if issubclass(cls, PPOLoss):
         kwargs["normalize_advantage"] = ppo.normalize_advantage

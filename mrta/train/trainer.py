@@ -98,7 +98,7 @@ class Trainer:
         probe.close()
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
-        self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo)
+        self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=self.model.get_value_head())
         # values are filled in by ``values()`` for the robots in the episode only
         self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
         self.gae.set_keys(**AGENT_KEYS)
