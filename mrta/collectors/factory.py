@@ -56,7 +56,10 @@ def make_collector(
     run needs no collector state. Batches have the batch shape ``[arenas, T]``.
     """
     if num_workers == 0:
-        collector = Collector(env_factory(), policy, frames_per_batch=frames_per_batch, total_frames=-1, device=device)
+        collector = Collector(
+            env_factory(), policy, frames_per_batch=frames_per_batch, total_frames=-1, device=device,
+            auto_register_policy_transforms=False,  # the policy is feed-forward: no InitTracker needed
+        )
     else:
         from torchrl.weight_update import SharedMemWeightSyncScheme
 
@@ -68,7 +71,8 @@ def make_collector(
             total_frames=-1,
             device=device,
             cat_results="stack",
-            weight_sync_schemes={"policy": SharedMemWeightSyncScheme()},
+            weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},  # new weights only on update
+            auto_register_policy_transforms=False,
         )
     collector.set_seed(seed)
     return collector
