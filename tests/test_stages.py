@@ -50,3 +50,31 @@ def test_stage_reward_weights_apply_per_arena():
 def test_bad_stages_are_rejected(stage, match):
     with pytest.raises(ScenarioError, match=match):
         make().set_stage(stage, stage_id=1)
+
+
+def test_replay_draws_earlier_stages_at_the_requested_rate():
+    env = make_env("full", num_envs=400)
+    env.set_seed(1)
+    one = {"robots": {"count": 1}, "goals": {"count": 1}, "static_obstacles": {"circles": 0, "boxes": 0},
+           "moving_obstacles": {"count": 0}}
+    two = {**one, "robots": {"count": 2}, "goals": {"count": 2}}
+    terms = {k: {"weight": 0.0} for k in ("distance", "heading", "obstacle", "others", "time")}
+    env.set_stage({**two, "reward": {"terms": terms}}, stage_id=2, replay={0: one}, replay_fraction=0.25)
+    td = env.reset()
+    sid = td["stage_id"][:, 0]
+    assert set(sid.unique().tolist()) == {0, 2}
+    assert 0.18 < (sid == 0).float().mean() < 0.32
+    robots = env.world.robot_active.sum(-1)
+    assert (robots[sid == 0] == 1).all() and (robots[sid == 2] == 2).all()
+    # each arena carries the reward weights of the stage it drew
+    assert (env.rewards.weights[sid == 2] == 0).all() and (env.rewards.weights[sid == 0] != 0).any()
+    assert env.stage == 2
+
+
+def test_replay_needs_an_earlier_stage_and_a_valid_fraction():
+    with pytest.raises(ScenarioError, match="no earlier stage"):
+        make().set_stage({}, stage_id=1, replay_fraction=0.2)
+    with pytest.raises(ScenarioError, match=r"replay_fraction must be in \[0, 1\)"):
+        make().set_stage({}, stage_id=1, replay={0: {}}, replay_fraction=1.0)
+    with pytest.raises(ScenarioError, match="stage 0: lidar cannot change"):
+        make().set_stage({}, stage_id=1, replay={0: {"lidar": {"beams": 180}}}, replay_fraction=0.2)

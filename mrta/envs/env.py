@@ -110,17 +110,31 @@ class MultiRobotEnv(EnvBase):
         self.world.has_layout.zero_()
 
     # -- the stage interface used by the curriculum -------------------------------------------
-    def set_stage(self, stage: ScenarioSpec | dict[str, Any], stage_id: int = 0) -> None:
+    def set_stage(
+        self,
+        stage: ScenarioSpec | dict[str, Any],
+        stage_id: int = 0,
+        *,
+        replay: dict[int, ScenarioSpec | dict[str, Any]] | None = None,
+        replay_fraction: float = 0.0,
+    ) -> None:
         """Scenario parameters (a spec, or overrides of this env's spec) for every arena's next reset.
 
         Slots, lidar, observation layout and reward-term parameters are fixed for the run; the
         rest (active robots and goals, obstacle counts, sizes and speeds, arena size, T_max,
         collision rule, reward weights) may change. ``stage_id`` is reported in every step.
+        ``replay`` maps earlier stage ids to their parameters: a reset draws one of them with
+        probability ``replay_fraction`` (and reports its id). Plain dicts cross process
+        boundaries, so this is what ``collector.map_fn`` sends to worker environments.
         """
-        spec = stage if isinstance(stage, ScenarioSpec) else load_scenario(self.spec, **stage)
-        weights = self.rewards.stage_weights(spec.reward)
-        self.world.set_stage(spec, stage_id)
-        self.rewards.pending = weights
+        def resolve(s: ScenarioSpec | dict[str, Any]) -> ScenarioSpec:
+            return s if isinstance(s, ScenarioSpec) else load_scenario(self.spec, **s)
+
+        stages = {int(stage_id): resolve(stage), **{int(k): resolve(v) for k, v in (replay or {}).items()}}
+        weights = {sid: self.rewards.stage_weights(spec.reward) for sid, spec in stages.items()}
+        main = stages.pop(int(stage_id))
+        self.world.set_stage(main, stage_id, replay=stages, replay_fraction=replay_fraction)
+        self.rewards.stage_weights_by_id = {sid: weights[sid] for sid in self.world.stages}
 
     @property
     def stage(self) -> int:
@@ -146,7 +160,7 @@ class MultiRobotEnv(EnvBase):
         w.reset(mask)
         idx = mask.nonzero().squeeze(-1)
         if idx.numel():
-            self.rewards.reset(idx)
+            self.rewards.reset(idx, w.stage_id[idx])
             self._restart_observation(idx)
         false = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         agent_done = ~w.robot_active.unsqueeze(-1)

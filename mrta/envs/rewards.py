@@ -162,7 +162,8 @@ class RewardFunction:
             self.params.append(params)
         self.event = {"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision}
         self.weights = self._weights(cfg).to(device).expand(num_envs, -1).clone()
-        self.pending = self.weights[0].clone()
+        self.stage_weights_by_id: dict[int, Tensor] = {0: self.weights[0].clone()}
+        """Weights of each stage a reset may draw, by stage id (see ``World.set_stage``)."""
 
     def _weights(self, cfg: Reward) -> Tensor:
         if list(cfg.terms) != self.names:
@@ -183,8 +184,14 @@ class RewardFunction:
             raise ScenarioError("reward.goal/occupied_goal/collision cannot change between stages")
         return weights.to(self.weights.device)
 
-    def reset(self, idx: Tensor) -> None:
-        self.weights[idx] = self.pending
+    def reset(self, idx: Tensor, stage_id: Tensor) -> None:
+        """Weights of the stage each environment in ``idx`` starts (``stage_id``: ``[n]``)."""
+        table = self.stage_weights_by_id
+        if len(table) == 1:
+            self.weights[idx] = next(iter(table.values()))
+            return
+        for sid, w in table.items():
+            self.weights[idx[stage_id == sid]] = w
 
     def __call__(self, x: RewardInputs, acting: Tensor, collided: Tensor, claimed: Tensor, occupied: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
         """Reward ``[B, R]`` and its parts by name; the parts sum to the reward exactly."""

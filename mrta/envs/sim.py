@@ -97,7 +97,10 @@ class World:
         self.end_episode = torch.full((B,), spec.episode.collision_rule == "end_episode", device=dev)
         self.tolerance = torch.full((B,), spec.goals.tolerance, device=dev)
         self.stage_id = z(B, dtype=torch.long)
-        self.pending, self.pending_id = spec, 0
+        self.stages: dict[int, ScenarioSpec] = {0: spec}
+        self.pending_id = 0
+        self.replay_ids = torch.zeros(0, dtype=torch.long, device=dev)
+        self.replay_fraction = 0.0
         # lidar
         ang = beam_angles(spec.lidar.beams, device=dev)
         self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
@@ -110,8 +113,27 @@ class World:
         self._failed: str | None = None  # the first entity that did not fit, for SpawnError
 
     # -- stages --------------------------------------------------------------------------------
-    def set_stage(self, stage: ScenarioSpec, stage_id: int) -> None:
-        """Use ``stage`` for every environment from its next reset on."""
+    def set_stage(
+        self, stage: ScenarioSpec, stage_id: int, *, replay: dict[int, ScenarioSpec] | None = None,
+        replay_fraction: float = 0.0,
+    ) -> None:
+        """Use ``stage`` for every environment from its next reset on; with ``replay``, each
+        reset instead draws, with probability ``replay_fraction``, one of those earlier stages
+        (uniformly), so a curriculum keeps rehearsing what it already taught."""
+        replay = {int(k): v for k, v in (replay or {}).items() if int(k) != int(stage_id)}
+        if not 0.0 <= replay_fraction < 1.0:
+            raise ScenarioError(f"stage {stage_id}: replay_fraction must be in [0, 1), got {replay_fraction}")
+        if replay_fraction > 0 and not replay:
+            raise ScenarioError(f"stage {stage_id}: replay_fraction={replay_fraction} but no earlier stage to replay")
+        stages = {int(stage_id): stage, **replay}
+        for sid, spec in stages.items():
+            self._check_stage(spec, sid)
+        self.stages, self.pending_id = stages, int(stage_id)
+        self.replay_ids = torch.tensor(sorted(replay), dtype=torch.long, device=self.device)
+        self.replay_fraction = float(replay_fraction) if replay else 0.0
+
+    def _check_stage(self, stage: ScenarioSpec, stage_id: int) -> None:
+        """A stage may change what a reset draws, never the shapes or the integration."""
         base = self.spec
         fixed = {
             "robots.slots": (stage.robots.slots, base.robots.slots),
@@ -122,6 +144,7 @@ class World:
             "episode.control_period": (stage.episode.control_period, base.episode.control_period),
             "robots.max_linear_speed": (stage.robots.max_linear_speed, base.robots.max_linear_speed),
             "robots.max_angular_speed": (stage.robots.max_angular_speed, base.robots.max_angular_speed),
+            "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
             "sim": (stage.sim, base.sim),
         }
         for key, (new, old) in fixed.items():
@@ -139,7 +162,20 @@ class World:
         ):
             if n > slots:
                 raise ScenarioError(f"stage {stage_id}: {key}={n} exceeds the environment's {slots} slots")
-        self.pending, self.pending_id = stage, int(stage_id)
+
+    @property
+    def pending(self) -> ScenarioSpec:
+        """The stage the next resets use (replayed stages aside)."""
+        return self.stages[self.pending_id]
+
+    def draw_stages(self, n: int) -> Tensor:
+        """``[n]`` stage ids for ``n`` resetting arenas: the pending stage, or a replayed one."""
+        sid = torch.full((n,), self.pending_id, dtype=torch.long, device=self.device)
+        if self.replay_fraction > 0:
+            replay = self._rand(n) < self.replay_fraction
+            pick = torch.randint(len(self.replay_ids), (n,), generator=self.generator, device=self.device)
+            sid = torch.where(replay, self.replay_ids[pick], sid)
+        return sid
 
     # -- reset and spawning --------------------------------------------------------------------
     def reset(self, mask: Tensor) -> None:
@@ -151,13 +187,22 @@ class World:
         # collector reads a step's "next" after the partial reset that follows it).
         for name in self._RESET_STATE:
             setattr(self, name, getattr(self, name).clone())
-        st = self.pending
-        new_stage = self.stage_id[idx] != self.pending_id
+        if self.replay_fraction == 0:
+            self._reset_stage(idx, self.pending_id)
+        else:
+            sid = self.draw_stages(idx.numel())
+            for s in sid.unique().tolist():
+                self._reset_stage(idx[sid == s], s)
+
+    def _reset_stage(self, idx: Tensor, stage_id: int) -> None:
+        """New episodes of stage ``stage_id`` in the environments ``idx``."""
+        st = self.stages[stage_id]
+        new_stage = self.stage_id[idx] != stage_id
         self.arena_size[idx] = st.arena.size
         self.t_max[idx] = st.episode.t_max
         self.end_episode[idx] = st.episode.collision_rule == "end_episode"
         self.tolerance[idx] = st.goals.tolerance
-        self.stage_id[idx] = self.pending_id
+        self.stage_id[idx] = stage_id
 
         done_eps = self.episodes_since_layout[idx] + 1
         policy = st.goals.resample
@@ -198,14 +243,13 @@ class World:
     def _rand(self, *shape: int) -> Tensor:
         return torch.rand(*shape, generator=self.generator, device=self.device)
 
-    def _place(self, idx: Tensor, radius: Tensor, gap_fn) -> tuple[Tensor, Tensor]:
+    def _place(self, idx: Tensor, radius: Tensor, gap_fn, sp) -> tuple[Tensor, Tensor]:
         """Rejection-sample one point per environment in ``idx`` with ``gap_fn(p) >= 0``.
 
         ``radius`` ``[n]`` keeps the point that far from the walls; ``gap_fn`` maps candidates
         ``[m, A, 2]`` and the rows ``[m]`` they belong to, to a slack ``[m, A]``. Returns the
         points ``[n, 2]`` and ``[n]`` whether each one was found (else: the last candidate).
         """
-        sp = self.pending.spawn
         n = idx.numel()
         out = torch.zeros(n, 2, device=self.device)
         todo = torch.arange(n, device=self.device)
@@ -257,7 +301,7 @@ class World:
                 continue
             bound = half[rows, j].norm(dim=-1)
             p, found = self._place(
-                idx[rows], bound + gap, lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap
+                idx[rows], bound + gap, lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap, sp
             )
             bpos[rows, j], bplaced[rows, j] = p, True
             ok[rows] &= self._note(found, f"rectangle {j}")
@@ -266,7 +310,7 @@ class World:
             if rows.numel() == 0:
                 continue
             rad = crad[rows, j]
-            p, found = self._place(idx[rows], rad + gap, lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap)
+            p, found = self._place(idx[rows], rad + gap, lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap, sp)
             cpos[rows, j], cplaced[rows, j] = p, True
             ok[rows] &= self._note(found, f"cylinder {j}")
 
@@ -285,7 +329,7 @@ class World:
                 gg = masked_min(circle_sdf(c, gpos[rr], torch.zeros(t.numel(), self.G, device=dev))[0], gplaced[rr].unsqueeze(1))
                 return torch.minimum(g, gg - (2 * r + sp.goal_clearance))
 
-            gpos[rows, j], found = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), goal_gap)
+            gpos[rows, j], found = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), goal_gap, sp)
             gplaced[rows, j] = True
             ok[rows] &= self._note(found, f"goal {j}")
 
@@ -310,7 +354,7 @@ class World:
         mact = torch.arange(self.M, device=dev).expand(n, -1) < mo.count
         margin = mo.radius + 0.05
         mpos, found = self._spawn_disks(
-            idx, mo.count, self.M, margin, 2 * mo.radius + 0.05, lambda c, e: self._static_gap(c, e) - margin
+            idx, mo.count, self.M, margin, 2 * mo.radius + 0.05, lambda c, e: self._static_gap(c, e) - margin, sp
         )
         ok &= self._note(found, "the moving obstacles")
         heading = self._rand(n, self.M) * 2 * math.pi
@@ -332,7 +376,7 @@ class World:
             return g
 
         ract = torch.arange(self.R, device=dev).expand(n, -1) < st.robots.count
-        rpos, found = self._spawn_disks(idx, st.robots.count, self.R, margin, 2 * r + sp.robot_clearance, robot_free)
+        rpos, found = self._spawn_disks(idx, st.robots.count, self.R, margin, 2 * r + sp.robot_clearance, robot_free, sp)
         ok &= self._note(found, "the robots")
         self.robot_pos[idx] = rpos
         self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
@@ -343,7 +387,7 @@ class World:
         return ok
 
     def _spawn_disks(
-        self, idx: Tensor, count: int, slots: int, wall_margin: float, pair_distance: float, free_fn
+        self, idx: Tensor, count: int, slots: int, wall_margin: float, pair_distance: float, free_fn, sp
     ) -> tuple[Tensor, Tensor]:
         """``count`` disks per environment in ``idx``, centres at least ``wall_margin`` from the
         walls and ``pair_distance`` apart: positions ``[n, slots, 2]`` (unused slots far
@@ -353,7 +397,7 @@ class World:
         the expensive slack to everything already in the arena, is evaluated in one pass; only
         the cheap disk-disk distance is resolved disk by disk.
         """
-        n, dev, sp = idx.numel(), self.device, self.pending.spawn
+        n, dev = idx.numel(), self.device
         A = sp.attempts
         out = torch.full((n, slots, 2), -100.0, device=dev)
         placed = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -393,7 +437,7 @@ class World:
         collided = torch.zeros_like(acting)
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
-        waypoints = self.pending.moving_obstacles.motion == "waypoints"
+        waypoints = spec.moving_obstacles.motion == "waypoints"  # fixed for the run
         for _ in range(n_sub):
             fresh = self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5 if waypoints else self.mov_target
             self.robot_pos, self.robot_yaw, self.mov_pos, self.mov_vel, self.mov_target, hit = self._substep(
