@@ -64,6 +64,12 @@ def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     if unknown:
         where = prefix.rstrip(".") or "the top level"
         raise ConfigError(f"unknown key {prefix}{unknown[0]!r} in {where} (allowed: {sorted(names)})")
+    required = [
+        f.name for f in dataclasses.fields(cls)
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and f.name not in data
+    ]
+    if required:
+        raise ConfigError(f"missing key '{prefix}{required[0]}'")
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = coerce(value, hints[name], f"{prefix}{name}")

@@ -28,6 +28,8 @@ class EnvFactory:
     compile: bool = False
     threads: int | None = None
     """torch threads for the process that builds it (set in worker processes)."""
+    stage: dict[str, Any] | None = None
+    """``MultiRobotEnv.set_stage`` keyword arguments applied before the first reset (curriculum)."""
 
     def __call__(self) -> TransformedEnv:
         from mrta.envs import make_env
@@ -37,6 +39,8 @@ class EnvFactory:
         overrides = dict(self.overrides)
         overrides["sim"] = {**overrides.get("sim", {}), "compile": self.compile}
         env = make_env(self.scenario, num_envs=self.num_envs, device=self.device, **overrides)
+        if self.stage is not None:
+            env.set_stage(**self.stage)
         return TransformedEnv(env, RewardSum(in_keys=[("agents", "reward")], out_keys=[EPISODE_REWARD]))
 
 
@@ -76,3 +80,11 @@ def make_collector(
         )
     collector.set_seed(seed)
     return collector
+
+
+def push_stage(collector, stage: dict[str, Any]) -> None:
+    """``set_stage(**stage)`` on every environment the collector steps, worker processes included,
+    without rebuilding it: ``map_fn`` runs the call inside each worker (a tensor or object handed
+    to the env factory would only be a copy there). Takes effect at each arena's next reset."""
+    n = getattr(collector, "num_workers", 1) if isinstance(collector, MultiSyncCollector) else 1
+    collector.map_fn("env.base_env.set_stage", list_of_kwargs=[stage] * n)

@@ -121,6 +121,8 @@ class TrainConfig:
     """Seeds torch, the environments and the collector."""
     device: str = "cpu"
     """Where the model trains and the environments run."""
+    curriculum: str = "none"
+    """none (train on env.scenario), a name under configs/curriculum/, or a YAML path."""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     model: ModelCfg = field(default_factory=ModelCfg)
@@ -170,9 +172,13 @@ def validate(cfg: TrainConfig) -> TrainConfig:
 
     loss_class(p.loss)
     try:
-        load_scenario(cfg.env.scenario, **cfg.env.overrides)
+        spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     except ConfigError as e:
         raise ConfigError(f"env: {e}") from None
+    if cfg.curriculum != "none":
+        from mrta.curriculum import load_curriculum
+
+        load_curriculum(cfg.curriculum, spec)
     return cfg
 
 

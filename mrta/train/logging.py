@@ -64,6 +64,12 @@ class MetricLogger:
             self.bar.set_postfix(post)
         self._frames = frames
 
+    def message(self, text: str) -> None:
+        """A line for the user (above the progress bar) and in ``run_dir/events.log``."""
+        (tqdm.write if self.bar is not None else print)(text)
+        with open(self.run_dir / "events.log", "a") as f:
+            f.write(text + "\n")
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()

@@ -24,9 +24,11 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import set_composite_lp_aggregate
 from torchrl.objectives.value import GAE
 
-from mrta.collectors import EnvFactory, make_collector
+from mrta.collectors import EnvFactory, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
 from mrta.config import to_dict
+from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
+from mrta.envs import load_scenario
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.train.checkpoint import CheckpointManager, load
 from mrta.train.config import TrainConfig, config_to_yaml
@@ -88,9 +90,6 @@ class Trainer:
         self.callbacks = list(callbacks)
         self.device = torch.device(cfg.device)
         self._seed(cfg.seed)
-        self.env_factory = EnvFactory(
-            cfg.env.scenario, cfg.env.overrides, cfg.env.num_envs, cfg.device, cfg.env.compile
-        )
         probe = EnvFactory(cfg.env.scenario, cfg.env.overrides, 1, cfg.device, False)()
         self.shapes = ObservationShapes.from_spec(probe.observation_spec)
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec)
@@ -109,8 +108,16 @@ class Trainer:
         self.recent: deque[float] = deque(maxlen=self.BEST_WINDOW)  # success of the last episodes
         self.ckpt = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last)
         self.curriculum_state: dict[str, Any] | None = None
+        self.scheduler: CurriculumScheduler | None = None
+        if cfg.curriculum != "none":
+            spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+            self.scheduler = CurriculumScheduler(load_curriculum(cfg.curriculum, spec))
         if resume_from is not None:
             self.load_state(load(resume_from))
+        self.env_factory = EnvFactory(
+            cfg.env.scenario, cfg.env.overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
+            stage=self.scheduler.stage_kwargs() if self.scheduler else None,
+        )
         self.collector = make_collector(
             self.env_factory,
             self.policy,
@@ -155,6 +162,8 @@ class Trainer:
         py = random.getstate()
         random.setstate((py[0], tuple(int(x) for x in state["rng"]["python"]), py[2]))
         self.curriculum_state = state.get("curriculum")
+        if self.scheduler is not None and self.curriculum_state is not None:
+            self.scheduler.load_state_dict(self.curriculum_state)
 
     # -- the algorithm -------------------------------------------------------------------------
     def values(self, root: TensorDictBase) -> None:
@@ -212,6 +221,39 @@ class Trainer:
         metrics["train/agent_steps_in_batch"] = n
         return metrics
 
+    def advance_curriculum(self, data: TensorDictBase, outcomes: EpisodeOutcomes, metrics: dict[str, float]) -> EpisodeOutcomes:
+        """Feed the batch to the scheduler, log per-stage metrics, push a promotion to every
+        environment; returns the episodes of the current stage (what ``best.pt`` is judged on)."""
+        sch = self.scheduler
+        names = [s.name for s in sch.curriculum.stages]
+        for sid in outcomes.stage_id.unique().tolist():
+            mine = outcomes.select(outcomes.stage_id == sid)
+            for m in ("success_rate", "goal_rate", "collision_rate", "timeout_rate", "mean_reward"):
+                metrics[f"train/stage/{names[sid]}/{m}"] = float(mine.measure(m).mean())
+        frames = int((data["stage_id"] == sch.stage).sum())
+        promotion = sch.observe(outcomes, frames, run_frames=self.counters.frames)
+        if promotion is None:
+            current = outcomes.select(outcomes.stage_id == sch.stage)
+        else:
+            t0 = time.perf_counter()
+            push_stage(self.collector, sch.stage_kwargs())
+            metrics["curriculum/switch_seconds"] = time.perf_counter() - t0
+            self.logger.message(
+                f"curriculum: stage {promotion.old} ({names[promotion.old]}) -> {promotion.new} ({names[promotion.new]}) "
+                f"after {promotion.frames} frames, {promotion.episodes} episodes"
+                + (" (max_frames)" if promotion.forced else f", measure {promotion.measure:.3f}")
+                + f"; pushed in {metrics['curriculum/switch_seconds'] * 1e3:.0f} ms"
+            )
+            self.recent.clear()  # best.pt is judged on the newest stage only
+            self.counters.best_success = -1.0
+            current = outcomes.select(outcomes.stage_id < 0)
+        metrics["curriculum/stage"] = sch.stage
+        if sch.smoothed is not None:
+            metrics["curriculum/measure"] = sch.smoothed
+        metrics["curriculum/episodes_in_stage"] = sch.episodes_in_stage
+        self.curriculum_state = sch.state_dict()
+        return current
+
     def run(self) -> Counters:
         cfg = self.cfg
         every = cfg.checkpoint.every_frames
@@ -233,12 +275,13 @@ class Trainer:
                 metrics["train/agent_fps"] = metrics["train/agent_steps_in_batch"] / (now - t_last)
                 metrics["train/frames"] = self.counters.frames
                 t_last = now
+                outcomes = EpisodeOutcomes.from_batch(data)
+                if self.scheduler is not None:
+                    outcomes = self.advance_curriculum(data, outcomes, metrics)
                 for cb in self.callbacks:
                     cb(self, data, metrics)
                 self.logger.log(metrics, self.counters.frames)
-                if "episodes" in stats:
-                    n_ep = int(stats["episodes"])
-                    self.recent.extend([stats["success_rate"]] * n_ep)  # per-episode weight
+                self.recent.extend(outcomes.success.float().tolist())
                 window_full = len(self.recent) == self.recent.maxlen
                 success = sum(self.recent) / len(self.recent) if window_full else None
                 if success is not None:

@@ -1,0 +1,65 @@
+"""Per-episode outcomes read from a collected batch: what the curriculum's measures average over."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+
+from mrta.collectors.factory import EPISODE_REWARD
+
+
+@dataclass(frozen=True)
+class EpisodeOutcomes:
+    """One entry per episode that ended in the batch (all ``[n]``)."""
+
+    stage_id: torch.Tensor
+    """The stage the episode was drawn from (a replayed stage keeps its own id)."""
+    success: torch.Tensor
+    """Every active goal claimed, before any episode-ending collision and before T_max."""
+    collision: torch.Tensor
+    """Some robot collided during the final step."""
+    timeout: torch.Tensor
+    """Truncated at T_max."""
+    goal_rate: torch.Tensor
+    """Fraction of the episode's goals that robots claimed."""
+    mean_reward: torch.Tensor
+    """Return per robot, averaged over the episode's robots."""
+
+    def __len__(self) -> int:
+        return int(self.stage_id.numel())
+
+    def measure(self, name: str) -> torch.Tensor:
+        """The per-episode values a measure averages (rates as 0/1 floats)."""
+        value = {
+            "success_rate": self.success,
+            "collision_rate": self.collision,
+            "timeout_rate": self.timeout,
+            "goal_rate": self.goal_rate,
+            "mean_reward": self.mean_reward,
+        }[name]
+        return value.float()
+
+    def select(self, mask: torch.Tensor) -> EpisodeOutcomes:
+        return EpisodeOutcomes(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
+
+    @classmethod
+    def from_batch(cls, data: TensorDictBase) -> EpisodeOutcomes:
+        """The episodes that ended anywhere in a ``[..., T]`` batch of the training environment."""
+        nxt = data["next"]
+        done = nxt["done"].squeeze(-1)
+        agents = nxt["agents"][done]  # [n, R]
+        used = agents["slot_active"].squeeze(-1)
+        goals = agents["observation", "goal_mask"].any(1).sum(-1).clamp_min(1)  # [n] active goals
+        claimed = ((agents["claimed_goal"].squeeze(-1) >= 0) & used).sum(-1)
+        reward = agents.get(EPISODE_REWARD[1]).squeeze(-1) if EPISODE_REWARD[1] in agents.keys() else torch.zeros(used.shape)
+        mean_reward = (reward * used).sum(-1) / used.sum(-1).clamp_min(1)
+        return cls(
+            stage_id=nxt["stage_id"].squeeze(-1)[done],
+            success=nxt["success"].squeeze(-1)[done],
+            collision=agents["collision"].squeeze(-1).any(-1),
+            timeout=nxt["truncated"].squeeze(-1)[done],
+            goal_rate=claimed.float() / goals.float(),
+            mean_reward=mean_reward,
+        )
