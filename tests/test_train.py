@@ -211,7 +211,7 @@ def test_learning_check_single_robot_within_ten_minutes(tmp_path):
     except subprocess.TimeoutExpired:
         proc.terminate()  # the 10 minutes are up; last.pt is whatever was written atomically
         proc.wait()
-    policy, cfg = load_policy(tmp_path / "learn" / "checkpoints" / "last.pt")
+    policy, cfg, _ = load_policy(tmp_path / "learn" / "checkpoints" / "last.pt")
     factory = EnvFactory(cfg.env.scenario, cfg.env.overrides, 50, "cpu", False)
     report = evaluate(policy, factory, episodes=200, seed=12345)
     assert report["success_rate"] >= 0.9, report

@@ -81,6 +81,7 @@ class MultiRobotEnv(EnvBase):
             slot_active=flag(R, 1),
             collision=flag(R, 1),
             reached_goal=flag(R, 1),
+            at_claimed_goal=flag(R, 1),
             claimed_goal=Unbounded(shape=(B, R, 1), dtype=torch.int64, device=dev),
             reward_terms=Composite(terms, shape=(B, R), device=dev),
             shape=(B, R),
@@ -169,6 +170,7 @@ class MultiRobotEnv(EnvBase):
         out["agents"].update({"done": agent_done, "terminated": agent_done.clone(), "truncated": torch.zeros_like(agent_done)})
         out["agents", "collision"] = torch.zeros_like(agent_done)
         out["agents", "reached_goal"] = torch.zeros_like(agent_done)
+        out["agents", "at_claimed_goal"] = torch.zeros_like(agent_done)
         out["agents", "reward_terms"] = {n: torch.zeros(*self.batch_size, self.R, 1, device=self.device) for n in self._term_names}
         return out
 
@@ -185,6 +187,26 @@ class MultiRobotEnv(EnvBase):
         edit ``env.world`` tensors (poses, obstacles, goals) after a reset, then call this."""
         self._restart_observation(torch.arange(self.batch_size[0], device=self.device))
         return self._observation()
+
+    def snapshot(self) -> dict[str, torch.Tensor]:
+        """World state for evaluation and pictures (copies, ``[B, ...]``): robot poses and the
+        commands actually applied, goals and their owners, obstacles. Not an observation: no
+        policy should read it."""
+        w = self.world
+        names = ("robot_pos", "robot_yaw", "robot_cmd", "robot_active", "robot_done", "goal_pos", "goal_active",
+                 "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
+                 "mov_pos", "mov_r", "mov_active", "arena_size", "time", "tolerance")
+        out = {n: getattr(w, n).clone() for n in names}
+        out["robot_radius"] = torch.tensor(self.spec.robots.radius)
+        return out
+
+    def render(self, env_index: int = 0, *, size: int = 400, lidar: bool = False):
+        """``[size, size, 3]`` uint8 RGB picture of arena ``env_index`` (numpy), for videos and GIFs."""
+        from mrta.envs.render import draw
+
+        snap = {k: v.cpu().numpy() for k, v in self.snapshot().items()}
+        ranges = self.world.lidar(torch.tensor([env_index], device=self.device))[0].cpu().numpy() if lidar else None
+        return draw(snap, env_index, size=size, lidar=ranges)
 
     @property
     def _term_names(self) -> list[str]:
@@ -248,6 +270,7 @@ class MultiRobotEnv(EnvBase):
             "done": a_term | a_trunc, "terminated": a_term, "truncated": a_trunc,
             "collision": ev.collided.unsqueeze(-1),
             "reached_goal": ev.claimed.unsqueeze(-1),
+            "at_claimed_goal": (ev.occupied & ev.acting).unsqueeze(-1),
         })
         out["agents", "reward_terms"] = {k: v.unsqueeze(-1) for k, v in parts.items()}
         return out

@@ -26,14 +26,14 @@ from mrta.train.config import TrainConfig, parse_overrides
 
 
 def load_policy(checkpoint: str | Path):
-    """The policy operator and training config stored in a checkpoint."""
+    """The policy operator, training config and observation shapes stored in a checkpoint."""
     state = load(checkpoint)
     cfg = build(TrainConfig, state["config"])
     shapes = ObservationShapes(**state["observation_shapes"])
     model = make_actor_critic(shapes, preset=cfg.model.preset)
     model.load_state_dict(state["model"])
     model.eval()
-    return model.get_policy_operator(), cfg
+    return model.get_policy_operator(), cfg, shapes
 
 
 def evaluate(policy, env_factory: EnvFactory, *, episodes: int, seed: int, sample: bool = False) -> dict[str, Any]:
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mrta.train.evaluate: error: unknown arguments {sorted(args)}", file=sys.stderr)
         return 2
     try:
-        policy, cfg = load_policy(checkpoint)
+        policy, cfg, _ = load_policy(checkpoint)
         factory = EnvFactory(scenario or cfg.env.scenario, cfg.env.overrides, num_envs, "cpu", False)
         report = evaluate(policy, factory, episodes=episodes, seed=seed, sample=sample)
     except (FileNotFoundError, ValueError, ConfigError) as e:

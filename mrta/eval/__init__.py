@@ -1,0 +1,1 @@
+"""Evaluation: the harness (``runner``), metrics (``metrics``), baselines (``baselines``), reports and pictures."""

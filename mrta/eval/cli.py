@@ -1,0 +1,194 @@
+"""``python scripts/eval.py checkpoint=PATH episodes=N seed=S scenario=full policy=checkpoint out=DIR``
+
+Runs a learned policy (``policy=checkpoint``) or a classical baseline (``policy=hungarian``,
+``greedy``, ``random``) through the same environment and harness, and writes
+``DIR/report.json``, ``DIR/report.md``, trajectory plots and an episode GIF; prints the tables.
+Every argument is checked before anything is written; an existing report is never overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from mrta.config import ConfigError, build, merge, to_dict
+from mrta.train.config import parse_overrides
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    policy: Literal["checkpoint", "hungarian", "greedy", "random"] = "checkpoint"
+    """The learned policy of `checkpoint`, or a baseline (mrta.eval.baselines)."""
+    checkpoint: str | None = None
+    """A training checkpoint (.pt); required for policy=checkpoint."""
+    episodes: int = 100
+    """Episodes to run (all arenas together)."""
+    seed: int = 12345
+    """Seeds the layouts: the same seed gives every policy the same episodes."""
+    scenario: str = "full"
+    """Scenario name under configs/scenarios/ or a YAML path (full: the paper's task)."""
+    backend: Literal["torch"] = "torch"
+    """Simulator backend."""
+    protocol: Literal["independent", "paper"] = "independent"
+    """independent: new goals every episode; paper: goals re-sampled every 5 episodes (the paper's test)."""
+    out: str = ""
+    """Directory for report.json, report.md and pictures (default: eval/<policy>-<scenario>-seed<seed>)."""
+    num_envs: int = 0
+    """Arenas run together; 0: the largest divisor of episodes up to 100."""
+    sample: bool = False
+    """Sample actions instead of taking the most probable bin."""
+    plot_episodes: int = 3
+    """Trajectory PNGs of the first episodes of arena 0."""
+    gif_episodes: int = 1
+    """Episodes of arena 0 animated into episode.gif (0: none)."""
+    compile: bool = True
+    """torch.compile the simulator (seconds once; worth it beyond a few hundred episodes)."""
+
+
+PROTOCOLS = {
+    "independent": {"goals": {"resample": "every_episode"}},
+    "paper": {"goals": {"resample": "every_n_episodes", "resample_every": 5}},
+}
+
+
+def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
+    flat = parse_overrides(args) if isinstance(args, list) else dict(args)
+    cfg = build(EvalConfig, flat)
+    if cfg.episodes < 1:
+        raise ConfigError(f"episodes must be >= 1, got {cfg.episodes}")
+    if cfg.num_envs < 0 or (cfg.num_envs and cfg.episodes % cfg.num_envs):
+        raise ConfigError(f"num_envs must be 0 or divide episodes={cfg.episodes}, got {cfg.num_envs}")
+    if cfg.policy == "checkpoint":
+        if not cfg.checkpoint:
+            raise ConfigError("policy=checkpoint needs checkpoint=PATH (or policy=hungarian|greedy|random)")
+        if not Path(cfg.checkpoint).is_file():
+            raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
+    if cfg.plot_episodes < 0 or cfg.gif_episodes < 0:
+        raise ConfigError("plot_episodes and gif_episodes must be >= 0")
+    return cfg
+
+
+def out_dir(cfg: EvalConfig) -> Path:
+    return Path(cfg.out or f"eval/{cfg.policy}-{Path(cfg.scenario).stem}-seed{cfg.seed}")
+
+
+def arenas(cfg: EvalConfig) -> int:
+    if cfg.num_envs:
+        return cfg.num_envs
+    return max(d for d in range(1, min(cfg.episodes, 100) + 1) if cfg.episodes % d == 0)
+
+
+def build_run(cfg: EvalConfig):
+    """The environment and the policy callable (validated: shapes match the checkpoint)."""
+    from mrta.envs import MultiRobotEnv, load_scenario
+    from mrta.eval.baselines import make_baseline
+    from mrta.models import ObservationShapes
+
+    overrides: dict[str, Any] = {}
+    policy = None
+    if cfg.policy == "checkpoint":
+        from mrta.train.evaluate import load_policy
+
+        policy, train_cfg, shapes = load_policy(cfg.checkpoint)
+        overrides = dict(train_cfg.env.overrides)
+    overrides = merge(overrides, PROTOCOLS[cfg.protocol])
+    overrides = merge(overrides, {"sim": {"compile": cfg.compile}})
+    spec = load_scenario(cfg.scenario, **overrides)
+    env = MultiRobotEnv(spec, num_envs=arenas(cfg))
+    if policy is None:
+        policy = make_baseline(cfg.policy, spec, seed=cfg.seed)
+    else:
+        have = ObservationShapes.from_spec(env.observation_spec)
+        if have != shapes:
+            raise ConfigError(
+                f"scenario={cfg.scenario} gives observations {to_dict(have)}, the checkpoint was trained on "
+                f"{to_dict(shapes)}: use a scenario with the same robot/goal slots, lidar bins and history"
+            )
+    return env, policy
+
+
+def _fmt(v: Any) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+SUMMARY_KEYS = ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate",
+                "makespan_mean", "makespan_std", "allocation_optimality", "duplicate_goal_events", "path_efficiency",
+                "mean_episode_seconds", "inference_ms_per_action"]
+ROBOT_KEYS = ["robot", "control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
+              "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
+              "goal_time_mean", "goal_time_std"]
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The report as two markdown tables: the summary, and the paper's Table 2/3 per robot."""
+    c = report["config"]
+    lines = [f"# Evaluation: policy={c['policy']} scenario={c['scenario']} protocol={c['protocol']} seed={c['seed']}", ""]
+    lines += ["| metric | value |", "| --- | ---: |"]
+    lines += [f"| {k} | {_fmt(report[k])} |" for k in SUMMARY_KEYS]
+    lines += ["", "Per robot (the paper's Tables 2 and 3; velocities in m/s and rad/s, times in s):", ""]
+    lines += ["| " + " | ".join(ROBOT_KEYS) + " |", "|" + " ---: |" * len(ROBOT_KEYS)]
+    for row in report["per_robot"]:
+        lines.append("| " + " | ".join(_fmt(row[k]) for k in ROBOT_KEYS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def evaluate(cfg: EvalConfig) -> dict[str, Any]:
+    """Run the episodes and write the report and pictures into ``out_dir(cfg)``."""
+    from mrta.eval.metrics import summarize
+    from mrta.eval.pictures import plot_trajectories, write_gif
+    from mrta.eval.runner import run_episodes
+
+    out = out_dir(cfg)
+    if (out / "report.json").exists():
+        raise FileExistsError(f"{out / 'report.json'} exists: choose another out=")
+    env, policy = build_run(cfg)
+    result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
+                          record_episodes=cfg.gif_episodes)
+    report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
+    report["inference_ms_per_action"] = result.inference_ms_per_action
+    report["wall_seconds"] = result.wall_seconds
+    out.mkdir(parents=True, exist_ok=True)
+    first = [ep for ep in result.episodes if ep.arena == 0][: cfg.plot_episodes]
+    report["pictures"] = [str(plot_trajectories(ep, ep.layout, out / f"trajectory_{k}.png").name) for k, ep in enumerate(first)]
+    if result.frames:
+        write_gif(result.frames, out / "episode.gif", seconds_per_frame=env.spec.episode.control_period)
+        report["pictures"].append("episode.gif")
+        report["gif_frames"] = len(result.frames)
+    (out / "report.md").write_text(markdown(report))
+    tmp = out / "report.json.tmp"
+    tmp.write_text(json.dumps(report, indent=2))
+    tmp.replace(out / "report.json")
+    env.close()
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__.strip())
+        return 0
+    try:
+        cfg = load_eval_config(args)
+        if (out_dir(cfg) / "report.json").exists():
+            raise FileExistsError(f"{out_dir(cfg) / 'report.json'} exists: choose another out=")
+        report = evaluate(cfg)
+    except (ConfigError, FileExistsError, FileNotFoundError, ValueError) as e:
+        print(f"eval: error: {e}", file=sys.stderr)
+        return 2
+    print(markdown(report))
+    print(f"written to {out_dir(cfg)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""Evaluation metrics over recorded episodes: the paper's Tables 2/3 and the allocation quality.
+
+Everything here works on ``EpisodeLog`` records (numpy arrays of one finished episode, robots
+in the episode only), so each metric can be checked on hand-built episodes with known answers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+
+@dataclass
+class EpisodeLog:
+    """One finished evaluation episode; ``R``: its robots, ``G``: its goals, ``T``: its steps."""
+
+    success: bool
+    """Every goal claimed by a distinct robot, no episode-ending collision, before T_max."""
+    collision: bool
+    """Some robot collided."""
+    timeout: bool
+    """Truncated at T_max."""
+    duration: float
+    """Simulated seconds."""
+    control_period: float
+    """Seconds per step."""
+    positions: np.ndarray
+    """``[T + 1, R, 2]`` robot positions, the start included."""
+    commands: np.ndarray
+    """``[T, R, 2]`` applied (linear, angular) velocity per step."""
+    acting: np.ndarray
+    """``[T, R]`` whether the robot was driving during the step."""
+    goals: np.ndarray
+    """``[G, 2]`` goal positions."""
+    claimed_goal: np.ndarray
+    """``[R]`` index of the goal each robot claimed, -1 for none."""
+    arrival_time: np.ndarray
+    """``[R]`` seconds until the robot claimed its goal, NaN if it did not."""
+    collision_time: np.ndarray
+    """``[R]`` seconds until the robot's first collision, NaN if none."""
+    occupied_events: int = 0
+    """Times a robot arrived at a goal another robot already held (paper eq. 3's 0 case)."""
+    tolerance: float = 0.25
+    """Goal tolerance: a robot needs to cover only ``distance - tolerance``."""
+    arena: int = 0
+    """Which arena of the batch ran it."""
+    layout: dict | None = None
+    """Obstacles and arena size at the start (numpy arrays), for pictures."""
+
+
+def bootstrap_ci(values: np.ndarray, *, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values``."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return (float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, values.size, size=(resamples, values.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def makespan(ep: EpisodeLog) -> float:
+    """The paper's objective (eq. 2): the last robot's arrival time; NaN unless the episode succeeded."""
+    return float(np.nanmax(ep.arrival_time)) if ep.success else float("nan")
+
+
+def allocation_optimality(ep: EpisodeLog) -> float:
+    """Summed start-to-goal distance of the assignment the robots made over the Hungarian
+    optimum on the same start positions (1 is optimal); NaN unless every robot claimed a goal."""
+    if not ep.success or (ep.claimed_goal < 0).any():
+        return float("nan")
+    start = ep.positions[0]
+    cost = np.linalg.norm(start[:, None, :] - ep.goals[None, :, :], axis=-1)  # [R, G]
+    rows, cols = linear_sum_assignment(cost)
+    best = cost[rows, cols].sum()
+    made = cost[np.arange(len(start)), ep.claimed_goal].sum()
+    return float(made / best) if best > 0 else 1.0
+
+
+def path_lengths(ep: EpisodeLog) -> np.ndarray:
+    """``[R]`` metres driven by each robot."""
+    return np.linalg.norm(np.diff(ep.positions, axis=0), axis=-1).sum(axis=0)
+
+
+def path_efficiency(ep: EpisodeLog) -> np.ndarray:
+    """``[k]`` for each robot that claimed a goal: the shortest possible drive (straight line
+    minus the goal tolerance) over the distance it drove, in (0, 1]."""
+    got = ep.claimed_goal >= 0
+    if not got.any():
+        return np.zeros(0)
+    need = np.linalg.norm(ep.positions[0, got] - ep.goals[ep.claimed_goal[got]], axis=-1) - ep.tolerance
+    driven = path_lengths(ep)[got]
+    return np.clip(np.maximum(need, 0.0) / np.maximum(driven, 1e-9), 0.0, 1.0)
+
+
+def _mean_std(x: np.ndarray) -> tuple[float | None, float | None]:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return (float(x.mean()), float(x.std())) if x.size else (None, None)
+
+
+def per_robot(episodes: list[EpisodeLog], *, wall_seconds: float | None = None) -> list[dict]:
+    """The paper's Table 2/3 columns for each robot slot that took part in some episode."""
+    slots = max((ep.positions.shape[1] for ep in episodes), default=0)
+    out = []
+    for r in range(slots):
+        eps = [ep for ep in episodes if ep.positions.shape[1] > r]
+        act = [ep.acting[:, r] for ep in eps]
+        lin = np.concatenate([ep.commands[:, r, 0][a] for ep, a in zip(eps, act, strict=True)]) if eps else np.zeros(0)
+        ang = np.concatenate([ep.commands[:, r, 1][a] for ep, a in zip(eps, act, strict=True)]) if eps else np.zeros(0)
+        commands = int(sum(a.sum() for a in act))
+        col = np.array([ep.collision_time[r] for ep in eps])
+        arr = np.array([ep.arrival_time[r] for ep in eps])
+        row = {
+            "robot": r,
+            "episodes": len(eps),
+            "commands": commands,
+            "control_hz": commands / wall_seconds if wall_seconds else None,
+            "linear_velocity_mean": _mean_std(lin)[0],
+            "linear_velocity_std": _mean_std(lin)[1],
+            "angular_velocity_mean": _mean_std(ang)[0],
+            "angular_velocity_std": _mean_std(ang)[1],
+            "collisions": int(np.isfinite(col).sum()),
+            "collision_time_mean": _mean_std(col)[0],
+            "collision_time_std": _mean_std(col)[1],
+            "goals_reached": int(np.isfinite(arr).sum()),
+            "goal_time_mean": _mean_std(arr)[0],
+            "goal_time_std": _mean_std(arr)[1],
+        }
+        out.append(row)
+    return out
+
+
+def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, seed: int = 0) -> dict:
+    """The report's numbers for a list of episodes (``wall_seconds``: time the harness ran)."""
+    if not episodes:
+        raise ValueError("no episodes to summarize")
+    success = np.array([ep.success for ep in episodes], dtype=float)
+    spans = np.array([makespan(ep) for ep in episodes])
+    alloc = np.array([allocation_optimality(ep) for ep in episodes])
+    eff = np.concatenate([path_efficiency(ep) for ep in episodes])
+    lo, hi = bootstrap_ci(success, seed=seed)
+    return {
+        "episodes": len(episodes),
+        "success_rate": float(success.mean()),
+        "success_rate_ci95": [lo, hi],
+        "collision_rate": float(np.mean([ep.collision for ep in episodes])),
+        "timeout_rate": float(np.mean([ep.timeout for ep in episodes])),
+        "goal_rate": float(np.mean([(ep.claimed_goal >= 0).sum() / max(len(ep.goals), 1) for ep in episodes])),
+        "makespan_mean": _mean_std(spans)[0],
+        "makespan_std": _mean_std(spans)[1],
+        "allocation_optimality": _mean_std(alloc)[0],
+        "duplicate_goal_events": int(sum(ep.occupied_events for ep in episodes)),
+        "path_efficiency": float(eff.mean()) if eff.size else None,
+        "mean_episode_seconds": float(np.mean([ep.duration for ep in episodes])),
+        "per_robot": per_robot(episodes, wall_seconds=wall_seconds),
+    }

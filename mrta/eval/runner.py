@@ -1,0 +1,157 @@
+"""The evaluation harness: run a policy (learned or scripted) for a fixed number of episodes and
+record each one as an ``EpisodeLog``.
+
+Every arena runs exactly ``episodes / arenas`` episodes and later ones are discarded, so arenas
+whose episodes end early (collisions) are not over-represented. Poses are read from
+``env.snapshot()`` after every step, before the partial reset, so the final step is kept.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from mrta.envs import MultiRobotEnv
+from mrta.eval.metrics import EpisodeLog
+
+
+LAYOUT_KEYS = ("arena_size", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
+               "mov_pos", "mov_r", "mov_active")
+
+
+@dataclass
+class RunResult:
+    episodes: list[EpisodeLog]
+    wall_seconds: float
+    """Time the whole harness ran."""
+    inference_seconds: float
+    """Time spent in the policy."""
+    actions: int
+    """Robot actions the policy produced for driving robots."""
+    frames: list[np.ndarray] = field(default_factory=list)
+    """RGB frames of arena 0's first ``record_episodes`` episodes (for GIFs)."""
+    frame_episode: list[int] = field(default_factory=list)
+    """Which of those episodes each frame belongs to."""
+
+    @property
+    def inference_ms_per_action(self) -> float:
+        return 1e3 * self.inference_seconds / max(self.actions, 1)
+
+
+def run_episodes(
+    env: MultiRobotEnv,
+    policy: Callable[[TensorDictBase], TensorDictBase],
+    *,
+    episodes: int,
+    seed: int,
+    sample: bool = False,
+    record_episodes: int = 0,
+    frame_size: int = 320,
+) -> RunResult:
+    """``episodes`` (a positive multiple of the env's arenas) episodes of ``policy``."""
+    B = env.batch_size[0]
+    if episodes < 1 or episodes % B:
+        raise ValueError(f"episodes must be a positive multiple of the {B} arenas, got {episodes}")
+    per_arena = episodes // B
+    dt = env.spec.episode.control_period
+    env.set_seed(seed)
+    td = env.reset()
+    counts = np.zeros(B, dtype=np.int64)
+    logs: list[EpisodeLog] = []
+    frames: list[np.ndarray] = []
+    frame_ep: list[int] = []
+
+    def fresh(i: int, snap: dict) -> dict:
+        R = int(snap["robot_active"][i].sum())
+        return {"pos": [snap["robot_pos"][i, :R].copy()], "cmd": [], "acting": [], "R": R,
+                "arrival": np.full(R, np.nan), "collision": np.full(R, np.nan), "occupied": 0,
+                "at_goal": np.zeros(R, dtype=bool), "goals": snap["goal_pos"][i][snap["goal_active"][i]].copy(),
+                "layout": {k: snap[k][i].copy() for k in LAYOUT_KEYS}}
+
+    snap = _np(env.snapshot())
+    bufs = [fresh(i, snap) for i in range(B)]
+    if record_episodes:
+        frames.append(env.render(0, size=frame_size))
+        frame_ep.append(0)
+    inference, actions = 0.0, 0
+    mode = ExplorationType.RANDOM if sample else ExplorationType.DETERMINISTIC
+    t_start = time.perf_counter()
+    with torch.no_grad(), set_exploration_type(mode):
+        while bool((counts < per_arena).any()):
+            acting = td["agents", "active"].squeeze(-1).cpu().numpy()
+            t0 = time.perf_counter()
+            td = policy(td)
+            inference += time.perf_counter() - t0
+            actions += int(acting.sum())
+            out = env.step(td)
+            nxt = out["next"]
+            snap = _np(env.snapshot())
+            if record_episodes and counts[0] < record_episodes:
+                frames.append(env.render(0, size=frame_size))
+                frame_ep.append(int(counts[0]))
+            done = nxt["done"].view(-1).cpu().numpy()
+            reached = nxt["agents", "reached_goal"].squeeze(-1).cpu().numpy()
+            collided = nxt["agents", "collision"].squeeze(-1).cpu().numpy()
+            at_claimed = nxt["agents", "at_claimed_goal"].squeeze(-1).cpu().numpy()
+            t_now = snap["time"]
+            for i in range(B):
+                if counts[i] >= per_arena:
+                    continue
+                b, R = bufs[i], bufs[i]["R"]
+                b["pos"].append(snap["robot_pos"][i, :R].copy())
+                b["cmd"].append(snap["robot_cmd"][i, :R].copy())
+                b["acting"].append(acting[i, :R].copy())
+                hit = reached[i, :R] & np.isnan(b["arrival"])
+                b["arrival"][hit] = t_now[i]
+                crash = collided[i, :R] & np.isnan(b["collision"])
+                b["collision"][crash] = t_now[i]
+                b["occupied"] += int((at_claimed[i, :R] & ~b["at_goal"]).sum())
+                b["at_goal"] = at_claimed[i, :R].copy()
+            for i in np.nonzero(done)[0]:
+                if counts[i] >= per_arena:
+                    continue
+                b, R = bufs[i], bufs[i]["R"]
+                owner = snap["goal_owner"][i][snap["goal_active"][i]]
+                claimed = np.full(R, -1, dtype=np.int64)
+                for g, r in enumerate(owner):
+                    if 0 <= r < R:
+                        claimed[r] = g
+                logs.append(EpisodeLog(
+                    success=bool(nxt["success"].view(-1)[i]),
+                    collision=bool(np.isfinite(b["collision"]).any()),
+                    timeout=bool(nxt["truncated"].view(-1)[i]),
+                    duration=float(t_now[i]),
+                    control_period=dt,
+                    positions=np.stack(b["pos"]),
+                    commands=np.stack(b["cmd"]),
+                    acting=np.stack(b["acting"]),
+                    goals=b["goals"],
+                    claimed_goal=claimed,
+                    arrival_time=b["arrival"],
+                    collision_time=b["collision"],
+                    occupied_events=b["occupied"],
+                    tolerance=float(snap["tolerance"][i]),
+                    arena=int(i),
+                    layout=b["layout"],
+                ))
+                counts[i] += 1
+            td = env.maybe_reset(step_mdp(out))
+            if done.any():
+                snap = _np(env.snapshot())
+                for i in np.nonzero(done)[0]:
+                    bufs[i] = fresh(i, snap)
+                if record_episodes and done[0] and counts[0] < record_episodes:
+                    frames.append(env.render(0, size=frame_size))
+                    frame_ep.append(int(counts[0]))
+    wall = time.perf_counter() - t_start
+    return RunResult(logs, wall, inference, actions, frames, frame_ep)
+
+
+def _np(snap: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+    return {k: v.cpu().numpy() for k, v in snap.items()}
