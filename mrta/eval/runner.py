@@ -9,8 +9,8 @@ whose episodes end early (collisions) are not over-represented. Poses are read f
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import torch
@@ -19,7 +19,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from mrta.envs import MultiRobotEnv
 from mrta.eval.metrics import EpisodeLog
-
 
 LAYOUT_KEYS = ("arena_size", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
                "mov_pos", "mov_r", "mov_active")

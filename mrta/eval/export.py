@@ -1,0 +1,161 @@
+"""``python scripts/export.py checkpoint=PATH format=torchscript|onnx out=FILE``
+
+A standalone actor for one robot, to run on the robot itself: its observation tensors in (no
+batch dimension needed, but one is accepted), the two action bins out (the most probable bin
+of each head, as at evaluation). No torchrl or tensordict is needed to run the exported file.
+Inputs, in order: goals [H, 4, G], others [H, R-1, 4, G], lidar [H, 2, L], time [1],
+goal_mask [G] (bool), other_mask [R-1] (bool), goal_claimed [G] (float 0/1; ignored by models
+trained without observation.claimed_flags).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import torch
+from torch import Tensor, nn
+
+from mrta.config import ConfigError, build
+from mrta.models.policy import Encoder, ObservationShapes, PolicyHead
+
+
+class RobotActor(nn.Module):
+    """Encoder + policy head of the shared network, greedy action for one robot."""
+
+    def __init__(self, encoder: Encoder, head: PolicyHead) -> None:
+        super().__init__()
+        self.encoder, self.head = encoder, head
+
+    def forward(self, goals: Tensor, others: Tensor, lidar: Tensor, time: Tensor, goal_mask: Tensor,
+                other_mask: Tensor, goal_claimed: Tensor) -> tuple[Tensor, Tensor]:
+        claimed = goal_claimed if self.encoder.shapes.claimed_flags else None
+        hidden = self.encoder(goals, others, lidar, time, goal_mask, other_mask, claimed)
+        lin, ang = self.head(hidden)
+        return lin.argmax(-1), ang.argmax(-1)
+
+
+def robot_actor(model) -> RobotActor:
+    """The ``RobotActor`` sharing the weights of an ``ActorValueOperator`` from ``make_actor_critic``."""
+    encoder = model.module[0].module
+    head = model.get_policy_head().module[0].module
+    return RobotActor(encoder, head).eval()
+
+
+def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tuple[Tensor, ...]:
+    """Random inputs of one robot's observation (``batch`` leading dims)."""
+    H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
+    g = torch.Generator().manual_seed(0)
+    return (
+        torch.randn(*batch, H, 4, G, generator=g),
+        torch.randn(*batch, H, R - 1, 4, G, generator=g),
+        torch.rand(*batch, H, 2, L, generator=g) * 3.5,
+        torch.rand(*batch, 1, generator=g),
+        torch.ones(*batch, G, dtype=torch.bool),
+        torch.ones(*batch, R - 1, dtype=torch.bool),
+        (torch.rand(*batch, G, generator=g) < 0.5).float(),
+    )
+
+
+INPUT_NAMES = ["goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed"]
+OUTPUT_NAMES = ["linear_bin", "angular_bin"]
+
+
+@dataclass(frozen=True)
+class ExportConfig:
+    checkpoint: str = ""
+    """The training checkpoint to export."""
+    format: Literal["torchscript", "onnx"] = "torchscript"
+    """torchscript (.pt, torch.jit.load) or onnx (.onnx, onnxruntime)."""
+    out: str = ""
+    """The file to write (not overwritten if it exists)."""
+
+
+def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
+    out = Path(out)
+    actor = robot_actor(load_model(checkpoint))
+    inputs = example_inputs(actor.encoder.shapes, (1,))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    if fmt == "torchscript":
+        traced = torch.jit.trace(actor, inputs)
+        traced.save(str(tmp))
+    else:
+        actor = _fixed_pools(actor, inputs)
+        torch.onnx.export(actor, inputs, str(tmp), input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
+                          dynamo=True, external_data=False)
+    tmp.replace(out)
+    return out
+
+
+def _fixed_pools(actor: RobotActor, inputs: tuple[Tensor, ...]) -> RobotActor:
+    """A copy with each ``AdaptiveMaxPool1d`` replaced by the fixed windows it uses for these
+    input sizes (the ONNX exporter has no adaptive max pooling)."""
+    import copy
+
+    actor = copy.deepcopy(actor)
+    lengths: dict[int, int] = {}
+    pools = [(name, m) for name, m in actor.named_modules() if isinstance(m, nn.AdaptiveMaxPool1d)]
+    hooks = [m.register_forward_pre_hook(lambda mod, args: lengths.__setitem__(id(mod), args[0].shape[-1])) for _, m in pools]
+    with torch.no_grad():
+        actor(*inputs)
+    for h in hooks:
+        h.remove()
+    for name, m in pools:
+        parent = actor.get_submodule(name.rsplit(".", 1)[0])
+        setattr(parent, name.rsplit(".", 1)[1], WindowMaxPool1d(lengths[id(m)], int(m.output_size)))
+    return actor
+
+
+class WindowMaxPool1d(nn.Module):
+    """``AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows (exportable)."""
+
+    def __init__(self, n_in: int, n_out: int) -> None:
+        super().__init__()
+        # torch's adaptive windows: [floor(i * n_in / n_out), ceil((i + 1) * n_in / n_out))
+        self.windows = [((i * n_in) // n_out, -((-(i + 1) * n_in) // n_out)) for i in range(n_out)]
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
+
+
+def load_model(checkpoint: str | Path):
+    """The actor-critic stored in a training checkpoint, in eval mode."""
+    from mrta.models import make_actor_critic
+    from mrta.train.checkpoint import load
+    from mrta.train.config import TrainConfig
+
+    state = load(checkpoint)
+    cfg = build(TrainConfig, state["config"])
+    model = make_actor_critic(ObservationShapes(**state["observation_shapes"]), preset=cfg.model.preset)
+    model.load_state_dict(state["model"])
+    return model.eval()
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mrta.train.config import parse_overrides
+
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print(__doc__.strip())
+        return 0
+    try:
+        cfg = build(ExportConfig, parse_overrides(args))
+        if not cfg.checkpoint or not Path(cfg.checkpoint).is_file():
+            raise ConfigError(f"checkpoint={cfg.checkpoint!r}: no such file")
+        if not cfg.out:
+            raise ConfigError("out=FILE is required")
+        if Path(cfg.out).exists():
+            raise ConfigError(f"out={cfg.out} exists: choose another file")
+        path = export(cfg.checkpoint, cfg.format, cfg.out)
+    except (ConfigError, FileNotFoundError) as e:
+        print(f"export: error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,210 @@
+"""Evaluation: metrics on hand-built episodes, baselines, reports, pictures, export, bad arguments."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from mrta.envs import make_env
+from mrta.eval.baselines import make_baseline
+from mrta.eval.cli import main as eval_main
+from mrta.eval.metrics import (
+    EpisodeLog,
+    allocation_optimality,
+    bootstrap_ci,
+    makespan,
+    path_efficiency,
+    per_robot,
+    summarize,
+)
+from mrta.eval.runner import run_episodes
+
+
+def episode(*, success=True, claimed=(0, 1), arrival=(2.0, 3.0), collision_time=(np.nan, np.nan)):
+    """Two robots driving straight right 1 m in 10 steps of 0.1 s; goals 1 m to the right of each."""
+    T = 10
+    x = np.linspace(0, 1, T + 1)
+    positions = np.stack([np.stack([x, np.zeros_like(x)], -1), np.stack([x, np.ones_like(x)], -1)], axis=1)  # [T+1, 2, 2]
+    commands = np.tile(np.array([[0.25, 0.0], [0.2, 0.5]]), (T, 1, 1))
+    acting = np.ones((T, 2), dtype=bool)
+    acting[5:, 1] = False  # robot 1 parked after 5 steps
+    return EpisodeLog(
+        success=success, collision=bool(np.isfinite(collision_time).any()), timeout=not success, duration=1.0,
+        control_period=0.1, positions=positions, commands=commands, acting=acting,
+        goals=np.array([[1.25, 0.0], [1.25, 1.0]]), claimed_goal=np.array(claimed), arrival_time=np.array(arrival),
+        collision_time=np.array(collision_time), occupied_events=1, tolerance=0.25,
+    )
+
+
+def test_makespan_is_the_last_arrival_of_a_successful_episode():
+    assert makespan(episode()) == 3.0
+    assert np.isnan(makespan(episode(success=False)))
+
+
+def test_allocation_optimality_against_hungarian():
+    assert allocation_optimality(episode()) == pytest.approx(1.0)
+    # swapped goals: each robot drove to the other's goal
+    swapped = allocation_optimality(episode(claimed=(1, 0)))
+    crossed = 2 * np.hypot(1.25, 1.0)
+    assert swapped == pytest.approx(crossed / 2.5)
+    assert np.isnan(allocation_optimality(episode(success=False, claimed=(0, -1))))
+
+
+def test_path_efficiency_counts_the_tolerance():
+    # 1.25 m to the goal, 0.25 m tolerance: 1 m needed, 1 m driven
+    assert path_efficiency(episode()) == pytest.approx([1.0, 1.0])
+
+
+def test_bootstrap_interval_brackets_the_mean():
+    lo, hi = bootstrap_ci(np.array([1.0] * 70 + [0.0] * 30), seed=1)
+    assert lo < 0.7 < hi and hi - lo < 0.25
+    assert bootstrap_ci(np.ones(10)) == (1.0, 1.0)
+
+
+def test_per_robot_table_columns():
+    rows = per_robot([episode(collision_time=(0.5, np.nan)), episode()], wall_seconds=2.0)
+    r0, r1 = rows
+    assert r0["linear_velocity_mean"] == pytest.approx(0.25) and r0["linear_velocity_std"] == pytest.approx(0.0)
+    assert r1["angular_velocity_mean"] == pytest.approx(0.5)
+    assert r0["collisions"] == 1 and r0["collision_time_mean"] == 0.5 and r1["collisions"] == 0
+    assert r0["goals_reached"] == 2 and r1["goal_time_mean"] == 3.0
+    assert r0["commands"] == 20 and r1["commands"] == 10 and r0["control_hz"] == 10.0
+
+
+def test_summary_rates_and_counts():
+    s = summarize([episode(), episode(success=False, claimed=(0, -1), arrival=(2.0, np.nan))])
+    assert s["success_rate"] == 0.5 and s["timeout_rate"] == 0.5 and s["goal_rate"] == 0.75
+    assert s["makespan_mean"] == 3.0 and s["duplicate_goal_events"] == 2
+    assert len(s["per_robot"]) == 2
+
+
+@pytest.mark.parametrize("name", ["hungarian", "greedy", "random"])
+def test_each_baseline_runs_episodes(name):
+    env = make_env("full", num_envs=2, episode={"t_max": 3.0}, goals={"resample": "every_episode"})
+    result = run_episodes(env, make_baseline(name, env.spec, seed=0), episodes=2, seed=0)
+    assert len(result.episodes) == 2
+    for ep in result.episodes:
+        assert ep.positions.shape[1] == 4 and ep.commands.shape[0] == ep.positions.shape[0] - 1
+
+
+def test_hungarian_reaches_every_goal_in_an_empty_arena():
+    env = make_env("full", num_envs=4, static_obstacles={"circles": 0, "boxes": 0}, moving_obstacles={"count": 0},
+                   goals={"resample": "every_episode"}, episode={"t_max": 60.0})
+    result = run_episodes(env, make_baseline("hungarian", env.spec), episodes=8, seed=3)
+    s = summarize(result.episodes)
+    assert s["success_rate"] >= 0.75, s
+    assert s["allocation_optimality"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_hungarian_assigns_distinct_goals():
+    env = make_env("full", num_envs=3, static_obstacles={"circles": 0, "boxes": 0}, moving_obstacles={"count": 0})
+    td = env.reset()
+    target = make_baseline("hungarian", env.spec).targets(td)
+    for b in range(3):
+        assert sorted(target[b].tolist()) == [0, 1, 2, 3]
+
+
+def test_render_returns_an_rgb_array():
+    env = make_env("full", num_envs=2)
+    env.reset()
+    img = env.render(1, size=120, lidar=True)
+    assert img.shape == (120, 120, 3) and img.dtype == np.uint8
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 5  # walls, obstacles, robots, goals
+
+
+def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
+    out = tmp_path / "ev"
+    args = ["policy=hungarian", "scenario=single", "episodes=2", "num_envs=2", "compile=false",
+            "plot_episodes=1", "gif_episodes=1", f"out={out}", "seed=5"]
+    assert eval_main(args) == 0
+    assert "| success_rate |" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    for key in ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "makespan_mean",
+                "makespan_std", "allocation_optimality", "duplicate_goal_events", "path_efficiency",
+                "inference_ms_per_action", "per_robot"]:
+        assert key in report, key
+    for key in ["control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
+                "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
+                "goal_time_mean", "goal_time_std"]:
+        assert key in report["per_robot"][0], key
+    assert (out / "report.md").read_text().startswith("# Evaluation")
+    assert Image.open(out / "trajectory_0.png").size[0] > 100
+    gif = Image.open(out / "episode.gif")
+    assert gif.n_frames == report["gif_frames"] > 2
+    # the same arguments again: the report is not overwritten
+    before = (out / "report.json").read_text()
+    assert eval_main(args) == 2
+    assert (out / "report.json").read_text() == before
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["policy=checkpoint"], "needs checkpoint=PATH"),
+        (["policy=checkpoint", "checkpoint=/nonexistent.pt"], "no such file"),
+        (["policy=astar"], "policy must be one of"),
+        (["policy=random", "episodes=0"], "episodes must be >= 1"),
+        (["policy=random", "episodes=10", "num_envs=3"], "num_envs must be 0 or divide"),
+        (["policy=random", "bogus=1"], "unknown key 'bogus'"),
+        (["policy=random", "backend=pymunk"], "backend must be one of"),
+    ],
+)
+def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "never"
+    assert eval_main([*args, f"out={out}"]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+# -- export ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from mrta.train.cli import main as train_main
+
+    root = tmp_path_factory.mktemp("export")
+    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=x", "collector.total_frames=256"]) == 0
+    return root / "x" / "checkpoints" / "last.pt"
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_exported_actor_matches_the_torch_module(checkpoint, tmp_path, fmt):
+    from mrta.eval.export import INPUT_NAMES, example_inputs, load_model, robot_actor
+    from mrta.eval.export import main as export_main
+
+    out = tmp_path / f"actor.{fmt}"
+    assert export_main([f"checkpoint={checkpoint}", f"format={fmt}", f"out={out}"]) == 0
+    actor = robot_actor(load_model(checkpoint))
+    for seed in range(3):
+        torch.manual_seed(seed)
+        x = example_inputs(actor.encoder.shapes, (1,))
+        x = (torch.randn_like(x[0]), torch.randn_like(x[1]), *x[2:])
+        with torch.no_grad():
+            want = [t.numpy() for t in actor(*x)]
+        if fmt == "torchscript":
+            got = [t.numpy() for t in torch.jit.load(str(out))(*x)]
+        else:
+            import onnxruntime as ort
+
+            got = ort.InferenceSession(str(out)).run(None, {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)})
+        assert [g.tolist() for g in got] == [w.tolist() for w in want]
+    assert export_main([f"checkpoint={checkpoint}", f"format={fmt}", f"out={out}"]) == 2  # exists: not overwritten
+
+
+def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mrta.eval.export import load_model, robot_actor
+    from mrta.train.evaluate import load_policy
+
+    policy, cfg, _ = load_policy(checkpoint)
+    actor = robot_actor(load_model(checkpoint))
+    env = make_env(cfg.env.scenario, num_envs=3, **cfg.env.overrides)
+    td = env.reset()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = policy(td)
+        obs = td["agents", "observation"]
+        lin, ang = actor(obs["goals"], obs["others"], obs["lidar"], obs["time"], obs["goal_mask"], obs["other_mask"],
+                         obs.get("goal_claimed", torch.zeros(obs["goal_mask"].shape)))
+    assert torch.equal(lin, td["agents", "action", "linear"]) and torch.equal(ang, td["agents", "action", "angular"])
