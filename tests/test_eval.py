@@ -208,3 +208,21 @@ def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
         lin, ang = actor(obs["goals"], obs["others"], obs["lidar"], obs["time"], obs["goal_mask"], obs["other_mask"],
                          obs.get("goal_claimed", torch.zeros(obs["goal_mask"].shape)))
     assert torch.equal(lin, td["agents", "action", "linear"]) and torch.equal(ang, td["agents", "action", "angular"])
+
+
+def test_plot_script_draws_the_training_curves(checkpoint, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    run = checkpoint.parent.parent
+    out = tmp_path / "plots"
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(root / "scripts" / "plot.py"), f"run={run}", f"out={out}"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    for name in ("episode_reward.png", "success_rate.png", "reward_terms.png"):
+        assert Image.open(out / name).size[0] > 100
+    bad = subprocess.run([sys.executable, str(root / "scripts" / "plot.py"), f"run={tmp_path / 'none'}"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "does not exist" in bad.stderr

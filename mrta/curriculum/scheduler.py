@@ -53,13 +53,15 @@ class CurriculumScheduler:
     def final(self) -> bool:
         return self.stage == len(self.curriculum) - 1
 
-    def stage_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``MultiRobotEnv.set_stage`` for the current stage (with its replay)."""
-        st = self.current
-        earlier = {i: dict(s.scenario) for i, s in enumerate(self.curriculum.stages[: self.stage])}
+    def stage_kwargs(self, stage: int | None = None) -> dict[str, Any]:
+        """Keyword arguments of ``MultiRobotEnv.set_stage`` for the current stage (or ``stage``),
+        with the earlier stages to replay."""
+        stage = self.stage if stage is None else stage
+        st = self.curriculum.stages[stage]
+        earlier = {i: dict(s.scenario) for i, s in enumerate(self.curriculum.stages[:stage])}
         return {
             "stage": dict(st.scenario),
-            "stage_id": self.stage,
+            "stage_id": stage,
             "replay": earlier if st.replay > 0 else {},
             "replay_fraction": st.replay,
         }
