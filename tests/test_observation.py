@@ -70,3 +70,14 @@ def test_paper_preset_shapes():
     assert o["lidar"].shape[-3:] == (75, 2, 360)
     assert o["time"].shape[-1:] == (1,)
     assert "goal_claimed" not in o.keys()
+
+
+@pytest.mark.parametrize("hide", [False, True])
+def test_hide_claimed_masks_a_claimed_goal_for_the_other_robots_only(hide):
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, observation={"hide_claimed": hide})
+    place(env, robots=[(1.0, 1.0, 0.0), (3.0, 3.0, 0.0)], goals=[(1.2, 1.0), (4.5, 4.5)])
+    nxt = step(env, [[MAX, MID, MID, MID]], MID)  # robot 0 claims goal 0
+    assert nxt["agents", "claimed_goal"][0, 0, 0].item() == 0
+    mask = nxt["agents", "observation", "goal_mask"][0]
+    assert mask[0, :2].tolist() == [True, True]  # the owner still sees both
+    assert mask[1, :2].tolist() == [not hide, True]

@@ -45,6 +45,7 @@ observation:
   history: 1                    # frames stacked (paper preset: 75)
   lidar_bins: null              # readings after min-pooling adjacent beams (null: one per beam)
   claimed_flags: true           # per-goal "claimed" flag (not in the paper)
+  hide_claimed: false           # mask claimed goals out of the other robots' observations
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)
   occupied_goal: 0.0            # at a goal another robot holds (eq. 3)

@@ -281,6 +281,9 @@ class MultiRobotEnv(EnvBase):
         B, R = self.batch_size[0], self.R
         others, other_mask = o.others(w.robot_active)
         goal_mask = w.goal_active.unsqueeze(1) & w.robot_active.unsqueeze(-1)
+        if self.spec.observation.hide_claimed:
+            mine = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)
+            goal_mask = goal_mask & ((w.goal_owner < 0).unsqueeze(1) | mine)
         obs = {
             "goals": o.goals,
             "others": others,

@@ -144,6 +144,9 @@ class Observation:
     """Lidar readings in the observation after min-pooling adjacent beams; default: ``beams``."""
     claimed_flags: bool = True
     """Add a per-goal 'claimed' flag (not in the paper; see docs/paper-deviations.md)."""
+    hide_claimed: bool = False
+    """Mask a claimed goal out of every other robot's observation (goal_mask), as if the claim were broadcast
+    and the goal removed from the task list; the robot parked on it stays visible to the lidar."""
 
 
 @dataclass(frozen=True)

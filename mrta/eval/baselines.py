@@ -32,8 +32,8 @@ BaselineName = Literal["hungarian", "greedy", "random"]
 class DynamicWindowController:
     """Discrete dynamic-window obstacle avoidance on one robot's lidar, batched over robots."""
 
-    def __init__(self, spec: ScenarioSpec, *, horizon: float = 1.5, samples: int = 6, margin: float = 0.06,
-                 clearance_weight: float = 0.3) -> None:
+    def __init__(self, spec: ScenarioSpec, *, horizon: float = 1.5, samples: int = 5, margin: float = 0.06,
+                 clearance_weight: float = 0.3, nearest: int = 16) -> None:
         unit = torch.linspace(-1.0, 1.0, ACTION_BINS)
         lin_bins = torch.arange(ACTION_BINS // 2, ACTION_BINS)  # forward speeds only (0 .. max)
         v = unit[lin_bins] * spec.robots.max_linear_speed
@@ -48,7 +48,7 @@ class DynamicWindowController:
         x = torch.where(small, vv * t, vv / safe_w * torch.sin(ww * t))
         y = torch.where(small, torch.zeros_like(x), vv / safe_w * (1 - torch.cos(ww * t)))
         self.traj = torch.stack((x, y), -1)  # [C, K, 2] robot-frame poses along each rollout
-        self.radius, self.margin, self.k_clear = spec.robots.radius, margin, clearance_weight
+        self.radius, self.margin, self.k_clear, self.nearest = spec.robots.radius, margin, clearance_weight, nearest
         self.range_max = spec.lidar.range_max
         self.pool = max(1, spec.lidar_bins // 90) if spec.lidar_bins % 90 == 0 else 1  # 4-degree sectors are enough
         bins = spec.lidar_bins // self.pool
@@ -59,16 +59,25 @@ class DynamicWindowController:
         self.qq = (q * q).sum(-1)
         self.qu = q @ torch.stack((torch.cos(self.angles), torch.sin(self.angles)), -1).T  # [C*K, L]
 
+    @staticmethod
+    def clearance(lidar: torch.Tensor, qq: torch.Tensor, qu: torch.Tensor, range_max: float, nearest: int,
+                  samples: int) -> torch.Tensor:
+        """``[N, C]`` smallest distance from each rollout (``samples`` points each) to the lidar points."""
+        far = torch.where(lidar < range_max - 1e-3, lidar, 1e3)  # max-range beams hit nothing
+        # only the nearest sectors can matter within the horizon (rollouts reach about 0.4 m)
+        far, sector = far.topk(min(nearest, far.shape[-1]), dim=-1, largest=False)  # [N, k]
+        qu = qu.T[sector].transpose(1, 2)  # [N, C*K, k]
+        # |q - l u|^2 = |q|^2 - 2 l (q . u) + l^2 for every rollout point q and lidar point l u
+        gap2 = torch.addcmul(qq.view(1, -1, 1) + (far * far).unsqueeze(1), far.unsqueeze(1), qu, value=-2.0)
+        return gap2.amin(-1).view(far.shape[0], -1, samples).amin(-1).clamp_min(0).sqrt()
+
     def __call__(self, dist: torch.Tensor, bearing: torch.Tensor, lidar: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Bins ``[N]`` for robots with a goal at ``dist``, ``bearing`` and lidar ranges ``[N, L]``."""
         goal = torch.stack((dist * torch.cos(bearing), dist * torch.sin(bearing)), -1)  # [N, 2]
         if self.pool > 1:  # min-pool: a sector is as close as its nearest beam
             lidar = lidar.view(lidar.shape[0], -1, self.pool).amin(-1)
-        far = torch.where(lidar < self.range_max - 1e-3, lidar, 1e3)  # max-range beams hit nothing
-        # |q - l u|^2 = |q|^2 - 2 l (q . u) + l^2 for every rollout point q and lidar point l u
-        C, K = self.traj.shape[:2]
-        gap2 = self.qq.view(1, -1, 1) - 2 * far.unsqueeze(1) * self.qu.unsqueeze(0) + (far * far).unsqueeze(1)
-        clearance = gap2.amin(-1).view(-1, C, K).amin(-1).clamp_min(0).sqrt() - self.radius  # [N, C]
+        clearance = self.clearance(lidar, self.qq, self.qu, self.range_max, self.nearest, self.traj.shape[1])
+        clearance = clearance - self.radius  # [N, C]
         # stop checking a rollout once it has passed the goal: the robot claims it on the way
         end = self.traj[:, -1]  # [C, 2]
         to_goal = (end.unsqueeze(0) - goal.unsqueeze(1)).norm(dim=-1)  # [N, C]
