@@ -213,3 +213,12 @@ def test_training_with_a_curriculum_promotes_logs_and_resumes(tmp_path):
     assert resumed["counters"]["frames"] == 768
     assert resumed["curriculum"]["stage"] == 1 and resumed["curriculum"]["history"] == state["history"]
     assert resumed["curriculum"]["episodes_in_stage"] > state["episodes_in_stage"]
+
+
+def test_every_key_of_the_shipped_curricula_is_commented():
+    from mrta.curriculum.stages import CURRICULUM_DIR
+
+    for path in CURRICULUM_DIR.glob("*.yaml"):
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if line.strip() and not line.strip().startswith("#") and not line.rstrip().endswith(":"):
+                assert "#" in line, f"{path.name}:{n}"

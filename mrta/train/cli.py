@@ -23,10 +23,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mrta-train: error: {e}", file=sys.stderr)
         return 2
     try:
-        counters = Trainer(cfg, run_dir, resume_from=resume_from).run()
+        trainer = Trainer(cfg, run_dir, resume_from=resume_from)
+        counters = trainer.run()
     except TrainingDiverged as e:
         print(f"mrta-train: stopped: {e}", file=sys.stderr)
         return 3
+    if trainer.stop_requested:
+        print(f"stopped by {trainer.stop_requested} at {counters.frames} frames; continue with "
+              f"exp_name={cfg.exp_name} resume=auto (run in {run_dir})")
+        return 0
     print(f"done: {counters.frames} frames, {counters.iterations} iterations, run in {run_dir}")
     return 0
 

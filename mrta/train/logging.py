@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import datetime
 from pathlib import Path
 
 from tqdm import tqdm
@@ -65,10 +66,13 @@ class MetricLogger:
         self._frames = frames
 
     def message(self, text: str) -> None:
-        """A line for the user (above the progress bar) and in ``run_dir/events.log``."""
-        (tqdm.write if self.bar is not None else print)(text)
+        """A line for the user (above the progress bar) and, time-stamped, in ``run_dir/events.log``."""
+        if self.bar is not None:
+            tqdm.write(text)
+        else:
+            print(text, flush=True)
         with open(self.run_dir / "events.log", "a") as f:
-            f.write(text + "\n")
+            f.write(f"{datetime.now().isoformat(timespec='seconds')} {text}\n")
 
     def close(self) -> None:
         if self.bar is not None:

@@ -12,6 +12,8 @@ push the new weights to the collector; log and checkpoint.
 from __future__ import annotations
 
 import random
+import signal
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -108,6 +110,8 @@ class Trainer:
         self.recent: deque[float] = deque(maxlen=self.BEST_WINDOW)  # success of the last episodes
         self.ckpt = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last)
         self.curriculum_state: dict[str, Any] | None = None
+        self.stop_requested: str | None = None
+        """The signal that asked the run to stop (it then checkpoints and returns)."""
         self.scheduler: CurriculumScheduler | None = None
         if cfg.curriculum != "none":
             spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
@@ -254,11 +258,30 @@ class Trainer:
         self.curriculum_state = sch.state_dict()
         return current
 
+    def _stop_on_signals(self) -> dict[str, Any]:
+        """SIGTERM / SIGINT end the run after the current iteration, with a checkpoint (a second
+        signal stops at once). Returns what ``_restore_signals`` needs."""
+        saved: dict[str, Any] = {}
+        if threading.current_thread() is not threading.main_thread():
+            return saved
+
+        def handler(signum, frame):
+            if self.stop_requested:
+                raise KeyboardInterrupt
+            self.stop_requested = signal.Signals(signum).name
+            self.logger.message(f"{self.stop_requested}: stopping after this iteration (again to stop now)")
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            saved[sig] = signal.signal(sig, handler)
+        return saved
+
     def run(self) -> Counters:
         cfg = self.cfg
         every = cfg.checkpoint.every_frames
         next_ckpt = (self.counters.frames // every + 1) * every
         self.logger.start(self.counters.frames, cfg.collector.total_frames)
+        self.stop_requested = None
+        saved_handlers = self._stop_on_signals()
         t_last = time.perf_counter()
         try:
             for data in self.collector:
@@ -289,7 +312,7 @@ class Trainer:
                 best = success is not None and success > self.counters.best_success
                 if best:
                     self.counters.best_success = success
-                done = self.counters.frames >= cfg.collector.total_frames
+                done = self.counters.frames >= cfg.collector.total_frames or self.stop_requested is not None
                 periodic = self.counters.frames >= next_ckpt or done
                 if periodic:
                     next_ckpt = (self.counters.frames // every + 1) * every
@@ -298,6 +321,8 @@ class Trainer:
                 if done:
                     break
         finally:
+            for sig, old in saved_handlers.items():
+                signal.signal(sig, old)
             self.collector.shutdown()
             self.logger.close()
         return self.counters
