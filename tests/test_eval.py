@@ -149,6 +149,8 @@ def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
         (["policy=random", "episodes=10", "num_envs=3"], "num_envs must be 0 or divide"),
         (["policy=random", "bogus=1"], "unknown key 'bogus'"),
         (["policy=random", "backend=pymunk"], "backend must be one of"),
+        (["policy=random", "stage=two_robots"], "needs curriculum=NAME"),
+        (["policy=random", "curriculum=default", "stage=nope"], "has stages"),
     ],
 )
 def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, args, message):

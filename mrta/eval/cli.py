@@ -31,6 +31,10 @@ class EvalConfig:
     """Seeds the layouts: the same seed gives every policy the same episodes."""
     scenario: str = "full"
     """Scenario name under configs/scenarios/ or a YAML path (full: the paper's task)."""
+    curriculum: str = "none"
+    """With stage: take that stage's scenario overrides from this curriculum (name or YAML path)."""
+    stage: str = ""
+    """A stage name of `curriculum` to evaluate on (on top of `scenario`); empty: the scenario itself."""
     backend: Literal["torch"] = "torch"
     """Simulator backend."""
     protocol: Literal["independent", "paper"] = "independent"
@@ -69,11 +73,28 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
             raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
     if cfg.plot_episodes < 0 or cfg.gif_episodes < 0:
         raise ConfigError("plot_episodes and gif_episodes must be >= 0")
+    if cfg.stage:
+        stage_overrides(cfg)
     return cfg
 
 
+def stage_overrides(cfg: EvalConfig) -> dict[str, Any]:
+    """The scenario overrides of ``cfg.stage`` in ``cfg.curriculum`` (empty without a stage)."""
+    if not cfg.stage:
+        return {}
+    if cfg.curriculum == "none":
+        raise ConfigError(f"stage={cfg.stage} needs curriculum=NAME")
+    from mrta.curriculum import load_curriculum
+
+    stages = {s.name: s for s in load_curriculum(cfg.curriculum).stages}
+    if cfg.stage not in stages:
+        raise ConfigError(f"stage={cfg.stage}: curriculum {cfg.curriculum} has stages {list(stages)}")
+    return dict(stages[cfg.stage].scenario)
+
+
 def out_dir(cfg: EvalConfig) -> Path:
-    return Path(cfg.out or f"eval/{cfg.policy}-{Path(cfg.scenario).stem}-seed{cfg.seed}")
+    where = Path(cfg.scenario).stem + (f"-{cfg.stage}" if cfg.stage else "")
+    return Path(cfg.out or f"eval/{cfg.policy}-{where}-seed{cfg.seed}")
 
 
 def arenas(cfg: EvalConfig) -> int:
@@ -95,6 +116,7 @@ def build_run(cfg: EvalConfig):
 
         policy, train_cfg, shapes = load_policy(cfg.checkpoint)
         overrides = dict(train_cfg.env.overrides)
+    overrides = merge(overrides, stage_overrides(cfg))
     overrides = merge(overrides, PROTOCOLS[cfg.protocol])
     overrides = merge(overrides, {"sim": {"compile": cfg.compile}})
     spec = load_scenario(cfg.scenario, **overrides)
@@ -132,7 +154,8 @@ ROBOT_KEYS = ["robot", "control_hz", "linear_velocity_mean", "linear_velocity_st
 def markdown(report: dict[str, Any]) -> str:
     """The report as two markdown tables: the summary, and the paper's Table 2/3 per robot."""
     c = report["config"]
-    lines = [f"# Evaluation: policy={c['policy']} scenario={c['scenario']} protocol={c['protocol']} seed={c['seed']}", ""]
+    where = f"scenario={c['scenario']}" + (f" stage={c['stage']} ({c['curriculum']})" if c["stage"] else "")
+    lines = [f"# Evaluation: policy={c['policy']} {where} protocol={c['protocol']} seed={c['seed']}", ""]
     lines += ["| metric | value |", "| --- | ---: |"]
     lines += [f"| {k} | {_fmt(report[k])} |" for k in SUMMARY_KEYS]
     lines += ["", "Per robot (the paper's Tables 2 and 3; velocities in m/s and rad/s, times in s):", ""]
