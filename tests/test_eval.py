@@ -132,7 +132,8 @@ def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
     assert (out / "report.md").read_text().startswith("# Evaluation")
     assert Image.open(out / "trajectory_0.png").size[0] > 100
     gif = Image.open(out / "episode.gif")
-    assert gif.n_frames == report["gif_frames"] > 2
+    (steps,) = report["gif_episode_steps"]
+    assert gif.n_frames == steps + 1 > 2  # the start and every step of arena 0's first episode
     # the same arguments again: the report is not overwritten
     before = (out / "report.json").read_text()
     assert eval_main(args) == 2

@@ -66,4 +66,5 @@ def draw(snap: dict, env_index: int = 0, *, size: int = 400, lidar: np.ndarray |
         d.ellipse([c[0] - radius, c[1] - radius, c[0] + radius, c[1] + radius], fill=robot_colour(int(r)),
                   outline=(0, 0, 0) if not bool(snap["robot_done"][i, r]) else (0, 200, 0), width=2)
         d.line([c, (c[0] + radius * math.cos(yaw), c[1] - radius * math.sin(yaw))], fill=(255, 255, 255), width=2)
+    d.text((6, 4), f"t = {float(snap['time'][i]):.1f} s", fill=(0, 0, 0))
     return np.asarray(img, dtype=np.uint8)

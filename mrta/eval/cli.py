@@ -187,6 +187,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         write_gif(result.frames, out / "episode.gif", seconds_per_frame=env.spec.episode.control_period)
         report["pictures"].append("episode.gif")
         report["gif_frames"] = len(result.frames)
+        report["gif_episode_steps"] = [len(ep.commands) for ep in result.episodes if ep.arena == 0][: cfg.gif_episodes]
     (out / "report.md").write_text(markdown(report))
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))

@@ -1,0 +1,82 @@
+"""Policy inference latency for one robot's action, batch 1, CPU (issue target: <= 0.3 ms for
+the paper-size network; the paper reports 63.7 ms).
+
+For each model preset with its scenario (``default`` on ``full`` with 90 lidar bins as trained,
+``paper`` on ``paper.yaml``: 75 frames, 360 beams), times one greedy action of one robot
+through: the torchrl policy module (TensorDict in and out), the plain ``RobotActor``, its
+TorchScript trace and its ONNX export under onnxruntime. Median of ``--calls`` calls after a
+warm-up, one torch thread.
+
+    python benchmarks/bench_inference.py --calls 2000
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import set_composite_lp_aggregate
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from mrta.envs import make_env
+from mrta.eval.export import INPUT_NAMES, _fixed_pools, example_inputs, robot_actor
+from mrta.models import ObservationShapes, count_parameters, make_actor_critic
+
+CASES = {"default": ("full", {"observation": {"lidar_bins": 90}}), "paper": ("paper", {})}
+
+
+def median_ms(fn, calls: int) -> float:
+    for _ in range(min(100, calls)):
+        fn()
+    times = []
+    for _ in range(calls):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--calls", type=int, default=2000)
+    a = p.parse_args()
+    torch.set_num_threads(1)
+    set_composite_lp_aggregate(False).set()
+    import onnxruntime as ort
+
+    print("| preset | parameters | torchrl policy (TensorDict) | RobotActor (eager) | TorchScript | ONNX Runtime |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for preset, (scenario, overrides) in CASES.items():
+        env = make_env(scenario, num_envs=1, **overrides)
+        shapes = ObservationShapes.from_spec(env.observation_spec)
+        model = make_actor_critic(shapes, preset=preset, action_spec=env.full_action_spec).eval()
+        policy = model.get_policy_operator()
+        td = env.reset()
+        one = TensorDict({"agents": td["agents"][:, :1]}, batch_size=[1])  # one robot, batch 1
+        actor = robot_actor(model)
+        x = example_inputs(shapes, (1,))
+        scripted = torch.jit.trace(actor, x)
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "actor.onnx"
+            torch.onnx.export(_fixed_pools(actor, x), x, str(path), input_names=INPUT_NAMES, dynamo=True,
+                              external_data=False, verbose=False)
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = 1
+            sess = ort.InferenceSession(str(path), opts)
+        feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            t_policy = median_ms(lambda: policy(one.clone(False)), a.calls)
+            t_eager = median_ms(lambda: actor(*x), a.calls)
+            t_script = median_ms(lambda: scripted(*x), a.calls)
+        t_onnx = median_ms(lambda: sess.run(None, feed), a.calls)
+        print(f"| {preset} | {count_parameters(model):,} | {t_policy:.3f} ms | {t_eager:.3f} ms | {t_script:.3f} ms | "
+              f"{t_onnx:.3f} ms |")
+
+
+if __name__ == "__main__":
+    main()
