@@ -151,6 +151,7 @@ class MultiRobotEnv(EnvBase):
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
         self.world.generator.manual_seed(int(seed))
+        self.world.has_layout.zero_()  # the next reset draws new layouts: a seed fixes the episodes it starts
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         w = self.world

@@ -1,0 +1,111 @@
+"""The task as a ``gymnasium.Env`` driving all robots jointly, for gymnasium tools.
+
+    import gymnasium, mrta
+    env = gymnasium.make("mrta/MultiRobotTaskNav-v0", scenario="full", robots={"count": 2})
+
+One arena. Observations are a ``Dict`` of the TorchRL environment's per-robot entries
+(leading dimension ``R``, the robot slots) plus ``active``; the action is a ``MultiDiscrete``
+of shape ``(2, R)``: row 0 the linear bins, row 1 the angular bins (17 each). The reward is
+the team's: the sum over robots (each robot's own is in ``info["rewards"]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from mrta.envs.env import ACTION_BINS, make_env
+from mrta.envs.scenario import ScenarioSpec
+
+ENV_ID = "mrta/MultiRobotTaskNav-v0"
+
+
+class MultiRobotGymEnv(gymnasium.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str | dict = "full", render_mode: str | None = None, **overrides: Any) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        sections = {f.name for f in dataclasses.fields(ScenarioSpec)}
+        for key in overrides:
+            if key.split(".")[0] not in sections:  # a plain TypeError, which wrappers (torchrl's GymEnv) expect
+                raise TypeError(f"MultiRobotGymEnv() got an unexpected keyword argument '{key}' "
+                                f"(scenario sections: {sorted(sections)})")
+        self.env = make_env(scenario, num_envs=1, **overrides)
+        spec = self.env.spec
+        R, G, H, L = spec.robots.slots, spec.goals.slots, spec.observation.history, spec.lidar_bins
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.episode.control_period)}
+        box = lambda *shape, low=-np.inf: spaces.Box(low, np.inf, shape, np.float32)  # noqa: E731
+        obs = {
+            "goals": box(R, H, 4, G),
+            "others": box(R, H, R - 1, 4, G),
+            "lidar": box(R, H, 2, L),
+            "time": box(R, 1, low=0.0),
+            # 0/1 masks as int8 boxes (torchrl's GymEnv converts only 1-D MultiBinary spaces)
+            "goal_mask": spaces.Box(0, 1, (R, G), np.int8),
+            "other_mask": spaces.Box(0, 1, (R, R - 1), np.int8),
+            "active": spaces.Box(0, 1, (R,), np.int8),
+        }
+        if spec.observation.claimed_flags:
+            obs["goal_claimed"] = spaces.Box(0.0, 1.0, (R, G), np.float32)
+        self.observation_space = spaces.Dict(obs)
+        self.action_space = spaces.MultiDiscrete(np.full((2, R), ACTION_BINS, dtype=np.int64))
+        self.R = R
+        self._td = None
+
+    def _obs(self, td) -> dict[str, np.ndarray]:
+        o = td["agents", "observation"]
+        out = {}
+        for k, space in self.observation_space.spaces.items():
+            v = td["agents", "active"].squeeze(-1) if k == "active" else o[k]
+            out[k] = v[0].cpu().numpy().astype(space.dtype)
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.env.set_seed(seed)
+        elif self._td is None:  # first reset without a seed: draw one from gymnasium's generator
+            self.env.set_seed(int(self.np_random.integers(2**31)))
+        self._td = self.env.reset()
+        return self._obs(self._td), {"stage_id": int(self._td["stage_id"])}
+
+    def step(self, action):
+        if self._td is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action)
+        if a.shape != (2, self.R):
+            raise ValueError(f"action must have shape (2, {self.R}) (linear bins, angular bins), got {a.shape}")
+        td = self._td.clone(False)
+        td["agents", "action", "linear"] = torch.as_tensor(a[0], dtype=torch.int64).view(1, self.R)
+        td["agents", "action", "angular"] = torch.as_tensor(a[1], dtype=torch.int64).view(1, self.R)
+        nxt = self.env.step(td)["next"]
+        self._td = nxt
+        rewards = nxt["agents", "reward"][0, :, 0].cpu().numpy()
+        info = {
+            "rewards": rewards,
+            "success": bool(nxt["success"]),
+            "collision": nxt["agents", "collision"][0, :, 0].cpu().numpy(),
+            "reached_goal": nxt["agents", "reached_goal"][0, :, 0].cpu().numpy(),
+        }
+        return self._obs(nxt), float(rewards.sum()), bool(nxt["terminated"]), bool(nxt["truncated"]), info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self.env.render(0)
+        return None
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def register() -> None:
+    """Make ``gymnasium.make(ENV_ID, ...)`` work (called on ``import mrta``)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="mrta.envs.gym:MultiRobotGymEnv", disable_env_checker=False)
