@@ -51,6 +51,8 @@ class EvalConfig:
     """Episodes of arena 0 animated into episode.gif (0: none)."""
     compile: bool = True
     """torch.compile the simulator (seconds once; worth it beyond a few hundred episodes)."""
+    progress_bar: bool = True
+    """A tqdm bar over the episodes (on stderr)."""
 
 
 PROTOCOLS = {
@@ -176,7 +178,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         raise FileExistsError(f"{out / 'report.json'} exists: choose another out=")
     env, policy = build_run(cfg)
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
-                          record_episodes=cfg.gif_episodes)
+                          record_episodes=cfg.gif_episodes, progress=cfg.progress_bar)
     report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
     report["inference_ms_per_action"] = result.inference_ms_per_action
     report["wall_seconds"] = result.wall_seconds

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+from tqdm import tqdm
 
 from mrta.envs import MultiRobotEnv
 from mrta.eval.metrics import EpisodeLog
@@ -52,6 +53,7 @@ def run_episodes(
     sample: bool = False,
     record_episodes: int = 0,
     frame_size: int = 320,
+    progress: bool = False,
 ) -> RunResult:
     """``episodes`` (a positive multiple of the env's arenas) episodes of ``policy``."""
     B = env.batch_size[0]
@@ -79,6 +81,7 @@ def run_episodes(
         frames.append(env.render(0, size=frame_size))
         frame_ep.append(0)
     inference, actions = 0.0, 0
+    bar = tqdm(total=episodes, unit="episodes", dynamic_ncols=True) if progress else None
     mode = ExplorationType.RANDOM if sample else ExplorationType.DETERMINISTIC
     t_start = time.perf_counter()
     with torch.no_grad(), set_exploration_type(mode):
@@ -140,6 +143,8 @@ def run_episodes(
                     layout=b["layout"],
                 ))
                 counts[i] += 1
+                if bar is not None:
+                    bar.update(1)
             td = env.maybe_reset(step_mdp(out))
             if done.any():
                 snap = _np(env.snapshot())
@@ -149,6 +154,8 @@ def run_episodes(
                     frames.append(env.render(0, size=frame_size))
                     frame_ep.append(int(counts[0]))
     wall = time.perf_counter() - t_start
+    if bar is not None:
+        bar.close()
     return RunResult(logs, wall, inference, actions, frames, frame_ep)
 
 
