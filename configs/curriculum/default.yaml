@@ -46,16 +46,44 @@ stages:
       min_episodes: 200                     # and not before 200 episodes of it
       smoothing: 0.0                        # no smoothing
     replay: 0.1                             # 10% of episodes from the single-robot stages
-  - name: three_robots_cluttered            # more robots, the paper's static clutter, one mover
+  - name: three_robots                      # a third robot in the same clutter
     scenario:
       robots: {count: 3}                    # three active robots
       goals: {count: 3, resample: every_episode}  # three goals
-      static_obstacles: {circles: 6, boxes: 6}    # the paper's static obstacles
-      moving_obstacles: {count: 1}          # one moving obstacle
-      episode: {t_max: 90.0}                # episode limit (s)
+      static_obstacles: {circles: 3, boxes: 3}    # the same clutter as before
+      moving_obstacles: {count: 0}          # nothing moves
+      episode: {t_max: 60.0}                # episode limit (s)
     completion_criteria:
       measure: success_rate                 # every goal claimed, no collision
       threshold: 0.75                       # promote at 75% success
+      window: 200                           # over the stage's last 200 episodes
+      min_episodes: 200                     # and not before 200 episodes of it
+      smoothing: 0.0                        # no smoothing
+    replay: 0.1                             # 10% of episodes from the earlier stages
+  - name: four_robots                       # the paper's team size, still the lighter clutter
+    scenario:
+      robots: {count: 4}                    # four active robots
+      goals: {count: 4, resample: every_episode}  # four goals
+      static_obstacles: {circles: 3, boxes: 3}    # the same clutter as before
+      moving_obstacles: {count: 0}          # nothing moves
+      episode: {t_max: 90.0}                # episode limit (s)
+    completion_criteria:
+      measure: success_rate                 # every goal claimed, no collision
+      threshold: 0.7                        # promote at 70% success
+      window: 200                           # over the stage's last 200 episodes
+      min_episodes: 200                     # and not before 200 episodes of it
+      smoothing: 0.0                        # no smoothing
+    replay: 0.1                             # 10% of episodes from the earlier stages
+  - name: four_robots_cluttered             # the paper's static clutter: 6 cylinders, 6 rectangles
+    scenario:
+      robots: {count: 4}                    # four active robots
+      goals: {count: 4, resample: every_episode}  # four goals
+      static_obstacles: {circles: 6, boxes: 6}    # the paper's static obstacles
+      moving_obstacles: {count: 0}          # nothing moves yet
+      episode: {t_max: 120.0}               # the paper's limit (s)
+    completion_criteria:
+      measure: success_rate                 # every goal claimed, no collision
+      threshold: 0.6                        # promote at 60% success
       window: 200                           # over the stage's last 200 episodes
       min_episodes: 200                     # and not before 200 episodes of it
       smoothing: 0.0                        # no smoothing
