@@ -83,7 +83,10 @@ class DynamicWindowController:
         to_goal = (end.unsqueeze(0) - goal.unsqueeze(1)).norm(dim=-1)  # [N, C]
         along = (self.traj.unsqueeze(0) - goal.view(-1, 1, 1, 2)).norm(dim=-1).amin(-1)  # closest approach [N, C]
         cost = torch.minimum(to_goal, along) - self.k_clear * clearance.clamp(max=0.5)
-        ok = clearance > self.margin
+        # safe: keeps the margin, or (already closer than that) at least does not get closer; turning
+        # in place never changes the footprint, so a robot pressed against something can still turn
+        now = torch.where(lidar < self.range_max - 1e-3, lidar, 1e3).amin(-1, keepdim=True) - self.radius
+        ok = (clearance > self.margin) | ((clearance >= now - 1e-3) & (clearance > 0.01))
         cost = torch.where(ok, cost, torch.inf)
         best = cost.argmin(-1)
         lin, ang = self.lin_index[best], self.ang_index[best]
