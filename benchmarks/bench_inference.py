@@ -47,36 +47,40 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(1)
     set_composite_lp_aggregate(False).set()
-    import onnxruntime as ort
-
     print("| preset | parameters | torchrl policy (TensorDict) | RobotActor (eager) | TorchScript | ONNX Runtime |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for preset, (scenario, overrides) in CASES.items():
-        env = make_env(scenario, num_envs=1, **overrides)
-        shapes = ObservationShapes.from_spec(env.observation_spec)
-        model = make_actor_critic(shapes, preset=preset, action_spec=env.full_action_spec).eval()
-        policy = model.get_policy_operator()
-        td = env.reset()
-        one = TensorDict({"agents": td["agents"][:, :1]}, batch_size=[1])  # one robot, batch 1
-        actor = robot_actor(model)
-        x = example_inputs(shapes, (1,))
-        scripted = torch.jit.trace(actor, x)
-        with tempfile.TemporaryDirectory() as d:
-            path = Path(d) / "actor.onnx"
-            torch.onnx.export(_fixed_pools(actor, x), x, str(path), input_names=INPUT_NAMES, dynamo=True,
-                              external_data=False, verbose=False)
-            opts = ort.SessionOptions()
-            opts.intra_op_num_threads = 1
-            sess = ort.InferenceSession(str(path), opts)
-        feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            t_policy = median_ms(lambda: policy(one.clone(False)), a.calls)
-            t_eager = median_ms(lambda: actor(*x), a.calls)
-            t_script = median_ms(lambda: scripted(*x), a.calls)
-        t_onnx = median_ms(lambda: sess.run(None, feed), a.calls)
-        print(f"| {preset} | {count_parameters(model):,} | {t_policy:.3f} ms | {t_eager:.3f} ms | {t_script:.3f} ms | "
-              f"{t_onnx:.3f} ms |")
+        print(time_preset(preset, scenario, overrides, a.calls))
 
+
+def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
+    """One table row: the four ways of running one robot's greedy action."""
+    import onnxruntime as ort
+
+    env = make_env(scenario, num_envs=1, **overrides)
+    shapes = ObservationShapes.from_spec(env.observation_spec)
+    model = make_actor_critic(shapes, preset=preset, action_spec=env.full_action_spec).eval()
+    policy = model.get_policy_operator()
+    td = env.reset()
+    one = TensorDict({"agents": td["agents"][:, :1]}, batch_size=[1])  # one robot, batch 1
+    actor = robot_actor(model)
+    x = example_inputs(shapes, (1,))
+    scripted = torch.jit.trace(actor, x)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "actor.onnx"
+        torch.onnx.export(_fixed_pools(actor, x), x, str(path), input_names=INPUT_NAMES, dynamo=True,
+                          external_data=False, verbose=False)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        sess = ort.InferenceSession(str(path), opts)
+    feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        t_policy = median_ms(lambda: policy(one.clone(False)), calls)
+        t_eager = median_ms(lambda: actor(*x), calls)
+        t_script = median_ms(lambda: scripted(*x), calls)
+    t_onnx = median_ms(lambda: sess.run(None, feed), calls)
+    return (f"| {preset} | {count_parameters(model):,} | {t_policy:.3f} ms | {t_eager:.3f} ms | {t_script:.3f} ms | "
+            f"{t_onnx:.3f} ms |")
 
 if __name__ == "__main__":
     main()
