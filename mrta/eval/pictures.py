@@ -100,54 +100,43 @@ def plot_run(run: Path, out: Path) -> list[Path]:
         f, s = read_scalar(run, "curriculum/stage")
         boundaries = [(f[i], int(s[i])) for i in range(1, len(s)) if s[i] != s[i - 1]]
 
-    def mark(ax):
+    def save(ax, fig, name: str, ylabel: str) -> None:
+        """Common finish of every curve: labels, legend, stage boundaries, file."""
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=8)
         for x, stage in boundaries:
             ax.axvline(x, color="0.6", ls="--", lw=1)
             ax.text(x, ax.get_ylim()[1], f" stage {stage}", fontsize=7, va="top")
+        fig.tight_layout()
+        written.append(out / name)
+        fig.savefig(written[-1], dpi=100)
+        plt.close(fig)
+
+    def smoothed(name: str) -> tuple[np.ndarray, np.ndarray]:
+        f, y = read_scalar(run, name)
+        ys = _smooth(y)
+        return f[len(f) - len(ys):], ys
 
     robots = sorted((scalars / "train" / "episode_reward").glob("robot_*.csv"))
     if robots:
         fig, ax = plt.subplots(figsize=(7, 4))
         for p in robots:
             r = int(p.stem.split("_")[1])
-            f, y = read_scalar(run, f"train/episode_reward/{p.stem}")
-            ax.plot(f[len(f) - len(_smooth(y)):], _smooth(y), color=_rgb(r), label=f"robot {r}")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("mean episode reward")
-        ax.legend(fontsize=8)
-        mark(ax)
-        fig.tight_layout()
-        written.append(out / "episode_reward.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+            ax.plot(*smoothed(f"train/episode_reward/{p.stem}"), color=_rgb(r), label=f"robot {r}")
+        save(ax, fig, "episode_reward.png", "mean episode reward")
     if (scalars / "train" / "success_rate.csv").is_file():
         fig, ax = plt.subplots(figsize=(7, 4))
-        f, y = read_scalar(run, "train/success_rate")
-        ax.plot(f, y, color="0.8", lw=0.8, label="per batch")
-        ax.plot(f[len(f) - len(_smooth(y)):], _smooth(y), color="C0", label="10-batch mean")
+        ax.plot(*read_scalar(run, "train/success_rate"), color="0.8", lw=0.8, label="per batch")
+        ax.plot(*smoothed("train/success_rate"), color="C0", label="10-batch mean")
         ax.set_ylim(0, 1.02)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("success rate (training episodes)")
-        ax.legend(fontsize=8)
-        mark(ax)
-        fig.tight_layout()
-        written.append(out / "success_rate.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+        save(ax, fig, "success_rate.png", "success rate (training episodes)")
     terms = sorted((scalars / "train" / "reward_terms").glob("*.csv"))
     if terms:
         fig, ax = plt.subplots(figsize=(7, 4))
         for p in terms:
-            f, y = read_scalar(run, f"train/reward_terms/{p.stem}")
-            ax.plot(f[len(f) - len(_smooth(y)):], _smooth(y), label=p.stem)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("mean per acting agent-step")
-        ax.legend(fontsize=8)
-        mark(ax)
-        fig.tight_layout()
-        written.append(out / "reward_terms.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+            ax.plot(*smoothed(f"train/reward_terms/{p.stem}"), label=p.stem)
+        save(ax, fig, "reward_terms.png", "mean per acting agent-step")
     if not written:
         raise FileNotFoundError(f"no training scalars under {scalars}")
     return written
