@@ -205,9 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         cfg = load_eval_config(args)
-        if (out_dir(cfg) / "report.json").exists():
-            raise FileExistsError(f"{out_dir(cfg) / 'report.json'} exists: choose another out=")
-        report = evaluate(cfg)
+        report = evaluate(cfg)  # refuses an existing report before it builds anything
     except (ConfigError, FileExistsError, FileNotFoundError, ValueError) as e:
         print(f"eval: error: {e}", file=sys.stderr)
         return 2
