@@ -140,6 +140,19 @@ def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
     assert (out / "report.json").read_text() == before
 
 
+def test_eval_on_pymunk_reports_the_sim_to_sim_gap(tmp_path, capsys):
+    out = tmp_path / "pm"
+    args = ["policy=hungarian", "scenario=single", "episodes=2", "num_envs=2", "compile=false", "backend=pymunk",
+            "sim_to_sim=true", "plot_episodes=0", "gif_episodes=0", f"out={out}", "seed=3", "progress_bar=false"]
+    assert eval_main(args) == 0
+    assert "success gap torch - pymunk" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    gap = report["sim_to_sim"]
+    assert gap["pymunk"]["success_rate"] == report["success_rate"]  # the main run is the pymunk one
+    assert gap["success_gap"] == pytest.approx(gap["torch"]["success_rate"] - gap["pymunk"]["success_rate"])
+    assert Image.open(out / "pymunk_space.png").size[0] > 100
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -149,7 +162,7 @@ def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
         (["policy=random", "episodes=0"], "episodes must be >= 1"),
         (["policy=random", "episodes=10", "num_envs=3"], "num_envs must be 0 or divide"),
         (["policy=random", "bogus=1"], "unknown key 'bogus'"),
-        (["policy=random", "backend=pymunk"], "backend must be one of"),
+        (["policy=random", "backend=bullet"], "backend must be one of"),
         (["policy=random", "stage=two_robots"], "needs curriculum=NAME"),
         (["policy=random", "curriculum=default", "stage=nope"], "has stages"),
     ],

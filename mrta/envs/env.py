@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 from mrta.envs.observation import Observer
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
-from mrta.envs.sim import World
+from mrta.envs.sim import make_world
 
 ACTION_BINS = 17
 ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))
@@ -49,7 +49,7 @@ class MultiRobotEnv(EnvBase):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.spec = spec
-        self.world = World(spec, num_envs, self.device)
+        self.world = make_world(spec, num_envs, self.device)
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self.R, self.G = spec.robots.slots, spec.goals.slots
@@ -186,6 +186,7 @@ class MultiRobotEnv(EnvBase):
         """Restart every arena's observation history (and initial distances) from the world's
         current state and return the observation, as a reset would. For scripted situations:
         edit ``env.world`` tensors (poses, obstacles, goals) after a reset, then call this."""
+        self.world.sync()
         self._restart_observation(torch.arange(self.batch_size[0], device=self.device))
         return self._observation()
 

@@ -30,6 +30,99 @@ def static_gap(
     return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, arena_size))
 
 
+def move_obstacles(
+    mov_pos: Tensor,
+    mov_vel: Tensor,
+    mov_r: Tensor,
+    mov_active: Tensor,
+    mov_target: Tensor,
+    fresh_target: Tensor,
+    parked_pos: Tensor,
+    parked: Tensor,
+    robot_radius: float,
+    box_pos: Tensor,
+    box_half: Tensor,
+    box_yaw: Tensor,
+    box_active: Tensor,
+    circ_pos: Tensor,
+    circ_r: Tensor,
+    circ_active: Tensor,
+    arena_size: Tensor,
+    dt: float,
+    waypoints: bool,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Advance the moving cylinders by ``dt``: reflected by the nearest contact (static shapes,
+    parked robots ``parked_pos`` where ``parked``, each other) and by the walls; with
+    ``waypoints`` they head for ``mov_target`` and take ``fresh_target`` on arrival or contact.
+
+    Shared by both backends: the pymunk world moves its kinematic bodies along these paths.
+    Returns the new positions, velocities and targets.
+    """
+    if mov_pos.shape[1] == 0:
+        return mov_pos, mov_vel, mov_target
+    M = mov_pos.shape[1]
+    act = mov_active.unsqueeze(-1)
+    if waypoints:
+        speed = mov_vel.norm(dim=-1, keepdim=True)
+        to = mov_target - mov_pos
+        mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
+    pos = mov_pos + mov_vel * dt * act
+    sdf_b, n_b = box_sdf(pos, box_pos, box_half, box_yaw)
+    sdf_c, n_c = circle_sdf(pos, circ_pos, circ_r)
+    sdf_r, n_r = circle_sdf(pos, parked_pos, torch.full_like(parked_pos[..., 0], robot_radius))
+    sdf_m, n_m = circle_sdf(pos, mov_pos, mov_r)
+    not_self = ~torch.eye(M, dtype=torch.bool, device=pos.device)
+    sdf = torch.cat((
+        torch.where(box_active.unsqueeze(1), sdf_b, torch.inf),
+        torch.where(circ_active.unsqueeze(1), sdf_c, torch.inf),
+        torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
+        torch.where(mov_active.unsqueeze(1) & not_self, sdf_m, torch.inf),
+    ), dim=2) - mov_r.unsqueeze(-1)
+    normals = torch.cat((n_b, n_c, n_r, n_m), dim=2)
+    k = sdf.argmin(dim=2, keepdim=True)
+    depth = sdf.gather(2, k).squeeze(2)  # [B, M]
+    normal = normals.gather(2, k.unsqueeze(-1).expand(-1, -1, 1, 2)).squeeze(2)
+    touch = (depth < 0) & mov_active
+    vn = (mov_vel * normal).sum(-1, keepdim=True)
+    vel = torch.where(touch.unsqueeze(-1) & (vn < 0), mov_vel - 2 * vn * normal, mov_vel)
+    pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
+    lo = mov_r.unsqueeze(-1)
+    hi = arena_size.view(-1, 1, 1) - lo
+    vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
+    wall = ((pos < lo) | (pos > hi)).any(-1)
+    pos = torch.minimum(torch.maximum(pos, lo), hi)
+    if waypoints:
+        renew = (((mov_target - pos).norm(dim=-1) < 0.1) | touch | wall) & mov_active
+        mov_target = torch.where(renew.unsqueeze(-1), fresh_target, mov_target)
+    return torch.where(act, pos, mov_pos), vel, mov_target
+
+
+def robot_hits(
+    robot_pos: Tensor,
+    robot_active: Tensor,
+    robot_radius: float,
+    mov_pos: Tensor,
+    mov_r: Tensor,
+    mov_active: Tensor,
+    box_pos: Tensor,
+    box_half: Tensor,
+    box_yaw: Tensor,
+    box_active: Tensor,
+    circ_pos: Tensor,
+    circ_r: Tensor,
+    circ_active: Tensor,
+    arena_size: Tensor,
+) -> Tensor:
+    """``[B, R]`` robots overlapping a wall, a static or moving obstacle or another active robot."""
+    gap = static_gap(robot_pos, box_pos, box_half, box_yaw, box_active, circ_pos, circ_r, circ_active, arena_size)
+    dm = masked_min(circle_sdf(robot_pos, mov_pos, mov_r)[0], mov_active.unsqueeze(1))
+    dr = (robot_pos.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1)
+    R = robot_pos.shape[1]
+    others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=dr.device)
+    drr = masked_min(dr, others) - robot_radius
+    return torch.minimum(torch.minimum(gap, dm), drr) < robot_radius
+
+
 def substep(
     robot_pos: Tensor,
     robot_yaw: Tensor,
@@ -68,53 +161,9 @@ def substep(
     step_len = (v * dt * moving).unsqueeze(-1)
     robot_pos = robot_pos + step_len * torch.stack((half.cos(), half.sin()), -1)
     robot_yaw = torch.remainder(robot_yaw + turn + torch.pi, 2 * torch.pi) - torch.pi
-
-    # moving cylinders: reflected by the nearest contact (static shapes, parked robots, each other)
-    M = mov_pos.shape[1]
-    if M > 0:
-        act = mov_active.unsqueeze(-1)
-        if waypoints:
-            speed = mov_vel.norm(dim=-1, keepdim=True)
-            to = mov_target - mov_pos
-            mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
-        pos = mov_pos + mov_vel * dt * act
-        sdf_b, n_b = box_sdf(pos, box_pos, box_half, box_yaw)
-        sdf_c, n_c = circle_sdf(pos, circ_pos, circ_r)
-        parked = robot_active & robot_done
-        sdf_r, n_r = circle_sdf(pos, robot_pos, torch.full_like(robot_pos[..., 0], robot_radius))
-        sdf_m, n_m = circle_sdf(pos, mov_pos, mov_r)
-        not_self = ~torch.eye(M, dtype=torch.bool, device=pos.device)
-        sdf = torch.cat((
-            torch.where(box_active.unsqueeze(1), sdf_b, torch.inf),
-            torch.where(circ_active.unsqueeze(1), sdf_c, torch.inf),
-            torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
-            torch.where(mov_active.unsqueeze(1) & not_self, sdf_m, torch.inf),
-        ), dim=2) - mov_r.unsqueeze(-1)
-        normals = torch.cat((n_b, n_c, n_r, n_m), dim=2)
-        k = sdf.argmin(dim=2, keepdim=True)
-        depth = sdf.gather(2, k).squeeze(2)  # [B, M]
-        normal = normals.gather(2, k.unsqueeze(-1).expand(-1, -1, 1, 2)).squeeze(2)
-        touch = (depth < 0) & mov_active
-        vn = (mov_vel * normal).sum(-1, keepdim=True)
-        vel = torch.where(touch.unsqueeze(-1) & (vn < 0), mov_vel - 2 * vn * normal, mov_vel)
-        pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
-        lo = mov_r.unsqueeze(-1)
-        hi = arena_size.view(-1, 1, 1) - lo
-        vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
-        wall = ((pos < lo) | (pos > hi)).any(-1)
-        pos = torch.minimum(torch.maximum(pos, lo), hi)
-        if waypoints:
-            renew = (((mov_target - pos).norm(dim=-1) < 0.1) | touch | wall) & mov_active
-            mov_target = torch.where(renew.unsqueeze(-1), fresh_target, mov_target)
-        mov_pos = torch.where(act, pos, mov_pos)
-        mov_vel = vel
-
-    # contacts
-    gap = static_gap(robot_pos, *shapes)
-    dm = masked_min(circle_sdf(robot_pos, mov_pos, mov_r)[0], mov_active.unsqueeze(1))
-    dr = (robot_pos.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1)
-    R = robot_pos.shape[1]
-    others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=dr.device)
-    drr = masked_min(dr, others) - robot_radius
-    hit = torch.minimum(torch.minimum(gap, dm), drr) < robot_radius
+    mov_pos, mov_vel, mov_target = move_obstacles(
+        mov_pos, mov_vel, mov_r, mov_active, mov_target, fresh_target, robot_pos, robot_active & robot_done,
+        robot_radius, *shapes, dt, waypoints,
+    )
+    hit = robot_hits(robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, *shapes)
     return robot_pos, robot_yaw, mov_pos, mov_vel, mov_target, hit & moving

@@ -172,8 +172,13 @@ class Reward:
 
 @dataclass(frozen=True)
 class Sim:
+    backend: Literal["torch", "pymunk"] = "torch"
+    """``torch``: the batched kinematic world (fast, for training). ``pymunk``: the same world with
+    contact physics, one ``pymunk.Space`` per arena (CPU only; for checking a trained policy)."""
     compile: bool = False
     """Compile the lidar with torch.compile (seconds once per shape; several times faster)."""
+    pymunk_steps: int = 5
+    """pymunk backend: physics steps per world sub-step (0.1 s control period / 5 = 20 ms each)."""
 
 
 @dataclass(frozen=True)
@@ -331,6 +336,7 @@ def _check_ranges(s: ScenarioSpec) -> None:
          f"must divide lidar.beams={s.lidar.beams}, got {bins}")
     if s.episode.substeps is not None:
         need(s.episode.substeps >= 1, "episode.substeps", f"must be >= 1, got {s.episode.substeps}")
+    need(s.sim.pymunk_steps >= 1, "sim.pymunk_steps", f"must be >= 1, got {s.sim.pymunk_steps}")
     need(s.spawn.attempts >= 1, "spawn.attempts", f"must be >= 1, got {s.spawn.attempts}")
     need(s.spawn.rounds >= 1, "spawn.rounds", f"must be >= 1, got {s.spawn.rounds}")
     need(s.spawn.min_robot_goal_distance < 0.9 * s.arena.size * math.sqrt(2), "spawn.min_robot_goal_distance",

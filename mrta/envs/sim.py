@@ -177,6 +177,10 @@ class World:
             sid = torch.where(replay, self.replay_ids[pick], sid)
         return sid
 
+    def sync(self) -> None:
+        """Make the physics follow state tensors that were edited by hand (nothing to do here:
+        the tensors are the state; the pymunk world rebuilds its spaces)."""
+
     # -- reset and spawning --------------------------------------------------------------------
     def reset(self, mask: Tensor) -> None:
         """Start a new episode in every environment where ``mask`` (``[B]`` bool) holds."""
@@ -430,23 +434,10 @@ class World:
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
         """Advance every arena by one control period with linear ``v`` and angular ``w`` (``[B, R]``)."""
         spec = self.spec
-        n_sub = spec.substeps
-        dt = spec.episode.control_period / n_sub
         acting = self.robot_active & ~self.robot_done
-        moving = acting.clone()
-        collided = torch.zeros_like(acting)
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
-        waypoints = spec.moving_obstacles.motion == "waypoints"  # fixed for the run
-        for _ in range(n_sub):
-            fresh = self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5 if waypoints else self.mov_target
-            self.robot_pos, self.robot_yaw, self.mov_pos, self.mov_vel, self.mov_target, hit = self._substep(
-                self.robot_pos, self.robot_yaw, v, w, moving, self.robot_active, self.robot_done, spec.robots.radius,
-                self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target, fresh,
-                *self._shapes(), dt, waypoints,
-            )
-            collided |= hit
-            moving &= ~hit
+        moving, collided = self._integrate(v, w, acting)
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
 
@@ -475,6 +466,31 @@ class World:
         self.last_success = success
         return StepEvents(acting, collided, claimed, occupied, success, terminated, truncated)
 
+    def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
+        """Move robots and moving obstacles through one control period in ``spec.substeps``
+        sub-steps; a robot stops at its first contact. Returns ``[B, R]`` which robots were
+        still moving at the end, and which collided."""
+        n_sub = self.spec.substeps
+        dt = self.spec.episode.control_period / n_sub
+        moving = acting.clone()
+        collided = torch.zeros_like(acting)
+        waypoints = self.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
+        for _ in range(n_sub):
+            fresh = self._fresh_targets() if waypoints else self.mov_target
+            self.robot_pos, self.robot_yaw, self.mov_pos, self.mov_vel, self.mov_target, hit = self._substep(
+                self.robot_pos, self.robot_yaw, v, w, moving, self.robot_active, self.robot_done, self.spec.robots.radius,
+                self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target, fresh,
+                *self._shapes(), dt, waypoints,
+            )
+            collided |= hit
+            moving &= ~hit
+        return moving, collided
+
+    def _fresh_targets(self) -> Tensor:
+        """``[B, M, 2]`` random waypoints, 0.5 m from the walls (drawn every sub-step: both backends
+        draw them alike, so a seed gives both the same episodes)."""
+        return self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5
+
     def _shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
         """The static shapes and arena size, in the order ``physics.static_gap`` takes them."""
         return (
@@ -484,13 +500,11 @@ class World:
 
     def robot_contacts(self) -> Tensor:
         """``[B, R]`` active robots touching a wall, an obstacle or another robot right now."""
-        zero = torch.zeros_like(self.robot_yaw)
-        *_, hit = physics.substep(
-            self.robot_pos, self.robot_yaw, zero, zero, self.robot_active, self.robot_active, self.robot_done,
-            self.spec.robots.radius, self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target,
-            self.mov_target, *self._shapes(), 0.0, False,
+        hit = physics.robot_hits(
+            self.robot_pos, self.robot_active, self.spec.robots.radius, self.mov_pos, self.mov_r, self.mov_active,
+            *self._shapes(),
         )
-        return hit
+        return hit & self.robot_active
 
     # -- sensing -------------------------------------------------------------------------------
     def lidar(self, envs: Tensor | None = None) -> Tensor:
@@ -510,3 +524,12 @@ class World:
             self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel], ract,
             self.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
         )
+
+
+def make_world(spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> World:
+    """The world for ``spec.sim.backend``: the batched tensor ``World`` or the pymunk one."""
+    if spec.sim.backend == "pymunk":
+        from mrta.envs.pymunk_world import PymunkWorld
+
+        return PymunkWorld(spec, num_envs, device)
+    return World(spec, num_envs, device)

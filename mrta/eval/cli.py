@@ -35,8 +35,11 @@ class EvalConfig:
     """With stage: take that stage's scenario overrides from this curriculum (name or YAML path)."""
     stage: str = ""
     """A stage name of `curriculum` to evaluate on (on top of `scenario`); empty: the scenario itself."""
-    backend: Literal["torch"] = "torch"
-    """Simulator backend."""
+    backend: Literal["torch", "pymunk"] = "torch"
+    """Simulator: torch (batched, kinematic) or pymunk (contact physics; CPU, ~10^2 env-steps/s)."""
+    sim_to_sim: bool = False
+    """Also run the same episodes (policy, seed) on the other backend; report.json then holds both
+    backends' rates and the success gap under sim_to_sim."""
     protocol: Literal["independent", "paper"] = "independent"
     """independent: new goals every episode; paper: goals re-sampled every 5 episodes (the paper's test)."""
     out: str = ""
@@ -105,8 +108,9 @@ def arenas(cfg: EvalConfig) -> int:
     return max(d for d in range(1, min(cfg.episodes, 100) + 1) if cfg.episodes % d == 0)
 
 
-def build_run(cfg: EvalConfig):
-    """The environment and the policy callable (validated: shapes match the checkpoint)."""
+def build_run(cfg: EvalConfig, backend: str | None = None):
+    """The environment on ``backend`` (default ``cfg.backend``) and the policy callable
+    (validated: shapes match the checkpoint)."""
     from mrta.envs import MultiRobotEnv, load_scenario
     from mrta.eval.baselines import make_baseline
     from mrta.models import ObservationShapes
@@ -120,7 +124,7 @@ def build_run(cfg: EvalConfig):
         overrides = dict(train_cfg.env.overrides)
     overrides = merge(overrides, stage_overrides(cfg))
     overrides = merge(overrides, PROTOCOLS[cfg.protocol])
-    overrides = merge(overrides, {"sim": {"compile": cfg.compile}})
+    overrides = merge(overrides, {"sim": {"compile": cfg.compile, "backend": backend or cfg.backend}})
     spec = load_scenario(cfg.scenario, **overrides)
     env = MultiRobotEnv(spec, num_envs=arenas(cfg))
     if policy is None:
@@ -148,6 +152,7 @@ def _fmt(v: Any) -> str:
 SUMMARY_KEYS = ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate",
                 "makespan_mean", "makespan_std", "allocation_optimality", "duplicate_goal_events", "path_efficiency",
                 "mean_episode_seconds", "inference_ms_per_action"]
+GAP_KEYS = ["success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate", "makespan_mean"]
 ROBOT_KEYS = ["robot", "control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
               "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
               "goal_time_mean", "goal_time_std"]
@@ -157,13 +162,20 @@ def markdown(report: dict[str, Any]) -> str:
     """The report as two markdown tables: the summary, and the paper's Table 2/3 per robot."""
     c = report["config"]
     where = f"scenario={c['scenario']}" + (f" stage={c['stage']} ({c['curriculum']})" if c["stage"] else "")
-    lines = [f"# Evaluation: policy={c['policy']} {where} protocol={c['protocol']} seed={c['seed']}", ""]
+    lines = [f"# Evaluation: policy={c['policy']} {where} protocol={c['protocol']} seed={c['seed']} "
+             f"backend={c['backend']}", ""]
     lines += ["| metric | value |", "| --- | ---: |"]
     lines += [f"| {k} | {_fmt(report[k])} |" for k in SUMMARY_KEYS]
     lines += ["", "Per robot (the paper's Tables 2 and 3; velocities in m/s and rad/s, times in s):", ""]
     lines += ["| " + " | ".join(ROBOT_KEYS) + " |", "|" + " ---: |" * len(ROBOT_KEYS)]
     for row in report["per_robot"]:
         lines.append("| " + " | ".join(_fmt(row[k]) for k in ROBOT_KEYS) + " |")
+    if "sim_to_sim" in report:
+        gap = report["sim_to_sim"]
+        lines += ["", f"Sim-to-sim (same policy and seeds): success gap torch - pymunk = {_fmt(gap['success_gap'])}", ""]
+        lines += ["| backend | " + " | ".join(GAP_KEYS) + " |", "| --- |" + " ---: |" * len(GAP_KEYS)]
+        for name in ("torch", "pymunk"):
+            lines.append(f"| {name} | " + " | ".join(_fmt(gap[name][k]) for k in GAP_KEYS) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -182,7 +194,18 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
     report["inference_ms_per_action"] = result.inference_ms_per_action
     report["wall_seconds"] = result.wall_seconds
+    if cfg.sim_to_sim:
+        other = "pymunk" if cfg.backend == "torch" else "torch"
+        env_other, policy_other = build_run(cfg, other)
+        res = run_episodes(env_other, policy_other, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
+                           progress=cfg.progress_bar)
+        env_other.close()
+        rates = {cfg.backend: report, other: summarize(res.episodes, wall_seconds=res.wall_seconds, seed=cfg.seed)}
+        report["sim_to_sim"] = {name: {k: rates[name][k] for k in GAP_KEYS} for name in ("torch", "pymunk")}
+        report["sim_to_sim"]["success_gap"] = rates["torch"]["success_rate"] - rates["pymunk"]["success_rate"]
     out.mkdir(parents=True, exist_ok=True)
+    if cfg.backend == "pymunk":  # arena 0 as pymunk holds it at the end of the run
+        env.world.debug_draw(0).figure.savefig(out / "pymunk_space.png", dpi=100)
     first = [ep for ep in result.episodes if ep.arena == 0][: cfg.plot_episodes]
     report["pictures"] = [str(plot_trajectories(ep, ep.layout, out / f"trajectory_{k}.png").name) for k, ep in enumerate(first)]
     if result.frames:
