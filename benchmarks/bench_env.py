@@ -12,6 +12,7 @@ torch.compile). Usage:
 
     python benchmarks/bench_env.py                      # the table in benchmarks/RESULTS.md
     python benchmarks/bench_env.py --modes rollout --sizes 256 --scenario paper
+    python benchmarks/bench_env.py --modes step --sizes 1 8 32 --backend pymunk --steps 20
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ import time
 from functools import partial
 
 
-def _make(scenario: str, num_envs: int, compile_: bool):
+def _make(scenario: str, num_envs: int, compile_: bool, backend: str = "torch"):
     from mrta.envs import make_env
 
-    env = make_env(scenario, num_envs=num_envs, sim={"compile": compile_})
+    env = make_env(scenario, num_envs=num_envs, sim={"compile": compile_, "backend": backend})
     env.set_seed(0)
     return env
 
@@ -44,11 +45,13 @@ def _time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def run_one(mode: str, num_envs: int, scenario: str, steps: int, repeats: int, compile_: bool, threads: int) -> dict:
+def run_one(
+    mode: str, num_envs: int, scenario: str, steps: int, repeats: int, compile_: bool, threads: int, backend: str
+) -> dict:
     import torch
 
     torch.set_num_threads(threads)
-    env = _make(scenario, num_envs, compile_)
+    env = _make(scenario, num_envs, compile_, backend)
     robots = env.spec.robots.count
     td = env.reset()
 
@@ -81,7 +84,7 @@ def run_one(mode: str, num_envs: int, scenario: str, steps: int, repeats: int, c
         env.close()
         frames = 2 * num_envs * steps
         collector = MultiSyncCollector(
-            [partial(_make, scenario, num_envs, compile_)] * 2,
+            [partial(_make, scenario, num_envs, compile_, backend)] * 2,
             policy=None,
             frames_per_batch=frames,
             total_frames=-1,
@@ -128,17 +131,21 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=2, help="torch threads per process")
     p.add_argument("--no-compile", action="store_true", help="eager lidar instead of torch.compile")
+    p.add_argument("--backend", choices=["torch", "pymunk"], default="torch", help="sim.backend")
     p.add_argument("--one", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.one:
-        print(json.dumps(run_one(a.modes[0], a.sizes[0], a.scenario, a.steps, a.repeats, not a.no_compile, a.threads)))
+        print(json.dumps(
+            run_one(a.modes[0], a.sizes[0], a.scenario, a.steps, a.repeats, not a.no_compile, a.threads, a.backend)
+        ))
         return
     print("| mode | B | env-steps/s | agent-steps/s | peak RSS (MB) |")
     print("| --- | ---: | ---: | ---: | ---: |")
     for mode in a.modes:
         for b in a.sizes:
             cmd = [sys.executable, __file__, "--one", "--modes", mode, "--sizes", str(b), "--scenario", a.scenario,
-                   "--steps", str(a.steps), "--repeats", str(a.repeats), "--threads", str(a.threads)]
+                   "--steps", str(a.steps), "--repeats", str(a.repeats), "--threads", str(a.threads),
+                   "--backend", a.backend]
             if a.no_compile:
                 cmd.append("--no-compile")
             out = subprocess.run(cmd, capture_output=True, text=True)

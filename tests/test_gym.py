@@ -17,6 +17,14 @@ def test_registered_and_passes_the_gymnasium_checker():
     assert env.render().shape == (400, 400, 3)
 
 
+def test_pymunk_backend_passes_the_gymnasium_checker():
+    env = gymnasium.make(ENV_ID, scenario="full", sim={"backend": "pymunk"}, lidar={"beams": 36})
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=1)
+    obs, reward, *_ = env.step(env.action_space.sample())
+    assert np.isfinite(reward)
+
+
 def test_scenario_keyword_arguments_and_seeding():
     env = gymnasium.make(ENV_ID, scenario="full", robots={"count": 2}, goals={"count": 2})
     obs, _ = env.reset(seed=7)

@@ -154,3 +154,19 @@ def test_debug_picture(tmp_path):
     ax.figure.savefig(path)
     assert path.stat().st_size > 1000
     assert len(ax.patches) + len(ax.lines) >= 4 + 4  # walls, robots, obstacles
+
+
+def test_sim_parity_script(tmp_path, capsys):
+    import json
+
+    from mrta.eval import parity as mod
+
+    out = tmp_path / "parity.json"
+    assert mod.main(["scenario=single", "num_envs=2", "steps=30", "seed=2", f"out={out}"]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["contact_free_arena_steps"] > 0
+    assert summary["max_position_error_m"] < 0.01
+    assert summary["lidar_beams_off_fraction"] < 0.01
+    assert mod.main(["scenario=single", f"out={out}"]) == 2  # never over an existing file
+    assert mod.main(["num_envs=0"]) == 2
+    assert "num_envs" in capsys.readouterr().err

@@ -57,4 +57,6 @@ reward:
     others: {weight: 1.0}       # eq. 7: max(0.5 log10(nd/nd0), -10)
     time: {weight: 1.0}         # eq. 8 corrected: -t / T_max
 sim:
+  backend: torch                # torch: batched kinematic world (training); pymunk: contact physics, CPU (checking)
   compile: false                # torch.compile the lidar (faster after a few seconds of compiling)
+  pymunk_steps: 5               # pymunk backend only: physics steps per control sub-step (20 ms each)

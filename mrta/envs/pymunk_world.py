@@ -218,7 +218,8 @@ class PymunkWorld(World):
 
     # -- pictures ------------------------------------------------------------------------------
     def debug_draw(self, env_index: int = 0, ax=None):
-        """Draw arena ``env_index``'s space with ``pymunk.matplotlib_util.DrawOptions``; returns the axes."""
+        """Draw arena ``env_index``'s space with ``pymunk.matplotlib_util.DrawOptions`` (robots blue,
+        moving obstacles green, static shapes grey) and its goals as red crosses; returns the axes."""
         from matplotlib.figure import Figure
         from pymunk.matplotlib_util import DrawOptions
 
@@ -230,7 +231,11 @@ class PymunkWorld(World):
         ax.set_aspect("equal")
         with warnings.catch_warnings():  # pymunk 7.1 marks DrawOptions deprecated; it still works
             warnings.simplefilter("ignore", DeprecationWarning)
-            self.arenas[env_index].space.debug_draw(DrawOptions(ax))
+            options = DrawOptions(ax)
+        options.flags = DrawOptions.DRAW_SHAPES  # joints and contact points are drawn in pixel sizes
+        self.arenas[env_index].space.debug_draw(options)
+        goals = self.goal_pos[env_index][self.goal_active[env_index]].numpy()
+        ax.plot(goals[:, 0], goals[:, 1], "x", color="tab:red", markersize=8, label="goals (not bodies)")
         ax.set_title(f"pymunk space, arena {env_index}, t = {float(self.time[env_index]):.1f} s")
         return ax
 
