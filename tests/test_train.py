@@ -261,3 +261,14 @@ def test_sigterm_stops_after_the_iteration_with_a_checkpoint(tmp_path):
     state = load(tmp_path / "term" / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] >= 256 and state["counters"]["frames"] % 256 == 0
     assert main([*args, "resume=auto", f"collector.total_frames={state['counters']['frames'] + 256}"]) == 0
+
+
+@pytest.mark.parametrize("n, size, count", [(1025, 1024, 1), (16385, 1024, 16), (1500, 1024, 1), (1600, 1024, 2), (3, 1024, 1)])
+def test_minibatches_never_leave_a_tiny_remainder(n, size, count):
+    from mrta.train.trainer import minibatches
+
+    parts = minibatches(n, size)
+    assert len(parts) == count
+    lengths = [len(p) for p in parts]
+    assert max(lengths) - min(lengths) <= 1  # nearly equal: no single-sample minibatch
+    assert sorted(torch.cat(parts).tolist()) == list(range(n))  # every sample once per epoch

@@ -80,6 +80,15 @@ def episode_stats(data: TensorDictBase) -> dict[str, float]:
     return out
 
 
+def minibatches(n: int, size: int, *, device: torch.device | str = "cpu") -> tuple[torch.Tensor, ...]:
+    """A random split of ``n`` samples into ``round(n / size)`` (at least 1) nearly equal
+    minibatches. The number of acting agent-steps changes from batch to batch, and a plain
+    ``split(size)`` leaves a remainder that can be a single sample: its normalised advantage is
+    NaN, and one noisy gradient step is taken on it."""
+    k = max(1, round(n / size))
+    return torch.randperm(n, device=device).tensor_split(k)
+
+
 class Trainer:
     """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains."""
 
@@ -193,7 +202,7 @@ class Trainer:
         sums: dict[str, float] = {}
         count = 0
         for _ in range(p.epochs):
-            for idx in torch.randperm(n, device=batch.device).split(p.minibatch_size):
+            for idx in minibatches(n, p.minibatch_size, device=batch.device):
                 out = self.loss(batch[idx])
                 total = sum(v for k, v in out.items() if k.startswith("loss"))
                 if not torch.isfinite(total):
@@ -209,7 +218,7 @@ class Trainer:
                 self.sched.step()
                 self.counters.updates += 1
                 for k, v in out.items():
-                    if v.numel() == 1:
+                    if isinstance(v, torch.Tensor) and v.numel() == 1:  # not the per-head entropy TensorDict
                         sums[k] = sums.get(k, 0.0) + float(v.detach())
                 sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
                 count += 1
