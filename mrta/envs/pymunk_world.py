@@ -20,8 +20,9 @@ Bodies (pymunk 7):
 - the lidar casts ``Space.segment_query_first`` rays with a shape filter that skips the robot
   itself.
 
-Everything here loops over arenas and bodies in Python: about 10^3 times slower than the torch
-backend and meant for evaluation, not for training.
+Everything here loops over arenas and bodies in Python: at 32 arenas about 40x slower than the
+torch backend, and slower still relative to it at larger batches (benchmarks/RESULTS.md); it is
+meant for checking policies, not for training.
 """
 
 from __future__ import annotations
@@ -137,6 +138,8 @@ class PymunkWorld(World):
 
     # -- stepping ------------------------------------------------------------------------------
     def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
+        """One control period: ``spec.substeps`` world sub-steps of ``sim.pymunk_steps`` physics
+        steps each; a robot's command stops at its first contact, as in the torch backend."""
         spec = self.spec
         n_sub, k = spec.substeps, spec.sim.pymunk_steps
         dt = spec.episode.control_period / n_sub
