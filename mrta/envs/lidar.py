@@ -85,18 +85,24 @@ def beam_kernel(
         t = torch.where(inside, 0.0, b - disc.clamp_min(0).sqrt())
         out = torch.where(hit, torch.minimum(out, t), out)
     for s in range(ox.shape[2]):
+        # Slab test in the box frame, written with one division per beam: the beam direction
+        # (dx, dy) enters slab x at nx / |dx| and leaves it at fx / |dx| (same for y), and the
+        # comparisons between those times are cross-multiplied. (Reciprocals used twice made
+        # inductor write them to memory: 12 [B, R, N] buffers for 6 boxes.)
         c, sn = rel_cos[:, :, s : s + 1], rel_sin[:, :, s : s + 1]
-        ix = 1.0 / _safe(c * beam_cos - sn * beam_sin)  # beam direction in the box frame
-        iy = 1.0 / _safe(sn * beam_cos + c * beam_sin)
-        o_x, o_y = ox[:, :, s : s + 1], oy[:, :, s : s + 1]
+        dx = c * beam_cos - sn * beam_sin
+        dy = sn * beam_cos + c * beam_sin
+        adx, ady = dx.abs(), dy.abs()
+        o_x = torch.where(dx < 0, -ox[:, :, s : s + 1], ox[:, :, s : s + 1])  # the slab entered first is at -h
+        o_y = torch.where(dy < 0, -oy[:, :, s : s + 1], oy[:, :, s : s + 1])
         hx, hy = box_half[:, None, s, 0:1], box_half[:, None, s, 1:2]
-        # slab x: crossings at (-+hx - o_x) * ix, i.e. -o_x*ix -+ hx*|ix| (same for y)
-        ax, wx_ = o_x * ix, hx * ix.abs()
-        ay, wy_ = o_y * iy, hy * iy.abs()
-        t_near = torch.maximum(-wx_ - ax, -wy_ - ay).clamp_min(0)
-        t_far = torch.minimum(wx_ - ax, wy_ - ay)
-        hit = box_visible[:, None, s : s + 1] & (t_far >= t_near)
-        out = torch.where(hit, torch.minimum(out, t_near), out)
+        nx, fx = -hx - o_x, hx - o_x
+        ny, fy = -hy - o_y, hy - o_y
+        x_later = nx * ady >= ny * adx  # the x slab is entered last
+        hit = box_visible[:, None, s : s + 1] & (fx * ady >= ny * adx) & (fy * adx >= nx * ady) & (fx >= 0) & (fy >= 0)
+        num = torch.where(x_later, nx, ny).clamp_min(0)
+        den = torch.where(x_later, adx, ady).clamp_min(_EPS)
+        out = torch.where(hit, torch.minimum(out, num / den), out)
     wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame
     wy = sy * beam_cos + cy * beam_sin
     side = arena_size.view(-1, 1, 1)
