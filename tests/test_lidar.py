@@ -82,13 +82,17 @@ def test_observation_pools_clamps_and_adds_noise():
 
 
 def test_compiled_lidar_matches_eager():
+    """The kernels the world compiles (with its inductor options) read what the eager code reads."""
     from mrta.envs import make_env
     from mrta.envs.lidar import beam_kernel
 
-    full = make_env("full", num_envs=8)
+    full = make_env("full", num_envs=8, sim={"compile": True})
     full.set_seed(3)
     full.reset()
     w = full.world
+    compiled = w.lidar()
+    subset = w.lidar(torch.tensor([1, 5]))
+    w._kernel = w._kernel_subset = beam_kernel
     eager = w.lidar()
-    w._kernel = torch.compile(beam_kernel, dynamic=False)
-    assert torch.allclose(w.lidar(), eager, atol=1e-4)
+    assert torch.allclose(subset, eager[[1, 5]], atol=1e-4)
+    assert torch.allclose(compiled, eager, atol=1e-4)

@@ -22,6 +22,11 @@ from mrta.envs.geometry import box_sdf, circle_sdf, masked_min
 from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
 from mrta.envs.scenario import ScenarioError, ScenarioSpec
 
+FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
+"""inductor options for the beam kernel: by default inductor writes a value read more than 4
+times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
+registers (1.5x faster at B = 512, docs in benchmarks/RESULTS.md)."""
+
 
 class SpawnError(RuntimeError):
     """The arena is too crowded to place every entity with its clearances."""
@@ -105,8 +110,10 @@ class World:
         ang = beam_angles(spec.lidar.beams, device=dev)
         self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
         # full batch: one static shape; reset subsets: any size, one dynamic compilation
-        self._kernel = torch.compile(beam_kernel, dynamic=False) if spec.sim.compile else beam_kernel
-        self._kernel_subset = torch.compile(beam_kernel, dynamic=True) if spec.sim.compile else beam_kernel
+        self._kernel = torch.compile(beam_kernel, dynamic=False, options=FUSE_BEAMS) if spec.sim.compile else beam_kernel
+        self._kernel_subset = (
+            torch.compile(beam_kernel, dynamic=True, options=FUSE_BEAMS) if spec.sim.compile else beam_kernel
+        )
         self._substep = torch.compile(physics.substep, dynamic=False) if spec.sim.compile else physics.substep
         self._static_gap_fn = torch.compile(physics.static_gap, dynamic=True) if spec.sim.compile else physics.static_gap
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
