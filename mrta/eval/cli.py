@@ -3,6 +3,8 @@
 Runs a learned policy (``policy=checkpoint``) or a classical baseline (``policy=hungarian``,
 ``greedy``, ``random``) through the same environment and harness, and writes
 ``DIR/report.json``, ``DIR/report.md``, trajectory plots and an episode GIF; prints the tables.
+``backend=pymunk`` runs the same episodes with contact physics (docs/pymunk.md), and
+``sim_to_sim=true`` runs them on both backends and reports the success gap.
 Every argument is checked before anything is written; an existing report is never overwritten.
 """
 
