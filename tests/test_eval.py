@@ -242,3 +242,16 @@ def test_plot_script_draws_the_training_curves(checkpoint, tmp_path):
     bad = subprocess.run([sys.executable, str(root / "scripts" / "plot.py"), f"run={tmp_path / 'none'}"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "does not exist" in bad.stderr
+
+
+def test_shipped_checkpoint_runs_on_the_full_task(tmp_path):
+    """checkpoints/curriculum_full_task.pt (docs/results.md) loads with weights_only and evaluates."""
+    from pathlib import Path
+
+    ckpt = Path(__file__).parents[1] / "checkpoints" / "curriculum_full_task.pt"
+    out = tmp_path / "shipped"
+    args = [f"checkpoint={ckpt}", "episodes=2", "num_envs=2", "compile=false", "plot_episodes=0", "gif_episodes=0",
+            f"out={out}", "progress_bar=false"]
+    assert eval_main(args) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["episodes"] == 2 and 0.0 <= report["goal_rate"] <= 1.0

@@ -25,7 +25,7 @@ from mrta.envs.scenario import ScenarioError, ScenarioSpec
 FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
 times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
-registers (1.5x faster at B = 512, docs in benchmarks/RESULTS.md)."""
+registers (measured in benchmarks/RESULTS.md)."""
 
 
 class SpawnError(RuntimeError):
