@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import types
 import typing
 from typing import Any, Literal
@@ -133,3 +134,13 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
             raise ConfigError(f"{key} must be a string, got {value!r}")
         return value
     raise TypeError(f"unsupported field type {tp} for {key}")  # a bug in this module
+
+
+def cli_args(argv: list[str] | None, doc: str | None) -> list[str] | None:
+    """The ``key=value`` arguments of a command (``sys.argv[1:]`` unless ``argv`` is given), or
+    ``None`` once ``doc`` has been printed for ``-h`` / ``--help``."""
+    args = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in args):
+        print((doc or "").strip())
+        return None
+    return args

@@ -8,14 +8,13 @@ paper's Fig. 4/5), ``success_rate.png`` (with curriculum stage boundaries) and
 import sys
 from pathlib import Path
 
-from mrta.config import ConfigError
+from mrta.config import ConfigError, cli_args
 from mrta.train.config import parse_overrides
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip())
+    args = cli_args(argv, __doc__)
+    if args is None:
         return 0
     try:
         kv = parse_overrides(args)

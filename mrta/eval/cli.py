@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from mrta.config import ConfigError, build, merge, to_dict
+from mrta.config import ConfigError, build, cli_args, merge, to_dict
 from mrta.train.config import parse_overrides
 
 
@@ -224,9 +224,8 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip())
+    args = cli_args(argv, __doc__)
+    if args is None:
         return 0
     try:
         cfg = load_eval_config(args)

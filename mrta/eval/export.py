@@ -18,7 +18,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
-from mrta.config import ConfigError, build
+from mrta.config import ConfigError, build, cli_args
 from mrta.models.policy import Encoder, ObservationShapes, PolicyHead
 
 
@@ -137,9 +137,8 @@ def load_model(checkpoint: str | Path):
 def main(argv: list[str] | None = None) -> int:
     from mrta.train.config import parse_overrides
 
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip())
+    args = cli_args(argv, __doc__)
+    if args is None:
         return 0
     try:
         cfg = build(ExportConfig, parse_overrides(args))

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mrta.config import ConfigError, build, to_dict
+from mrta.config import ConfigError, build, cli_args, to_dict
 from mrta.train.config import parse_overrides
 
 
@@ -94,9 +94,8 @@ def run(cfg: ParityConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip())
+    args = cli_args(argv, __doc__)
+    if args is None:
         return 0
     try:
         cfg = build(ParityConfig, parse_overrides(args))

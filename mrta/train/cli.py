@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import sys
 
-from mrta.config import ConfigError
+from mrta.config import ConfigError, cli_args
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in args):
-        print(__doc__.strip())
+    args = cli_args(argv, __doc__)
+    if args is None:
         print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
         return 0
     from mrta.train.config import load_train_config
