@@ -24,7 +24,7 @@ from tensordict.nn import set_composite_lp_aggregate
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from mrta.envs import make_env
-from mrta.eval.export import INPUT_NAMES, _fixed_pools, example_inputs, robot_actor
+from mrta.eval.export import INPUT_NAMES, example_inputs, robot_actor
 from mrta.models import ObservationShapes, count_parameters, make_actor_critic
 
 CASES = {"default": ("full", {"observation": {"lidar_bins": 90}}), "paper": ("paper", {})}
@@ -68,7 +68,7 @@ def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
     scripted = torch.jit.trace(actor, x)
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "actor.onnx"
-        torch.onnx.export(_fixed_pools(actor, x), x, str(path), input_names=INPUT_NAMES, dynamo=True,
+        torch.onnx.export(actor, x, str(path), input_names=INPUT_NAMES, dynamo=True,
                           external_data=False, verbose=False)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1

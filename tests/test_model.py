@@ -99,3 +99,39 @@ def test_lidar_convolution_wraps_around():
         conv.bias.zero_()
         y = conv(x)
     assert y[0, 0, 0].item() == 1.0  # output 0 (beams 15, 0, 1) sees beam 15
+
+
+@pytest.mark.parametrize(("n_in", "n_out"), [(23, 4), (90, 4), (45, 7), (5, 5)])
+def test_window_max_pool_is_adaptive_max_pool(n_in, n_out):
+    from mrta.models.policy import WindowMaxPool1d
+
+    x = torch.randn(3, 2, n_in, requires_grad=True)
+    ref, new = torch.nn.AdaptiveMaxPool1d(n_out)(x), WindowMaxPool1d(n_in, n_out)(x)
+    assert torch.equal(ref, new)
+    (g_ref,) = torch.autograd.grad(ref.sum(), x)
+    (g_new,) = torch.autograd.grad(new.sum(), x)
+    assert torch.equal(g_ref, g_new)
+
+
+def test_bfloat16_precision_keeps_float32_outputs_and_weights(setup):
+    from mrta.models.policy import bf16_is_fast, set_precision
+
+    _, td, ac = setup
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        ref = ac(td.clone())
+        assert set_precision(ac, "bfloat16", "cpu") == torch.bfloat16
+        try:
+            low = ac(td.clone())
+        finally:
+            set_precision(ac, "float32", "cpu")
+        again = ac(td.clone())
+    for key in [("agents", "params", "linear", "logits"), ("agents", "state_value"), ("agents", "hidden")]:
+        assert low[key].dtype == torch.float32, key
+        assert torch.allclose(low[key], ref[key], atol=0.05, rtol=0.05), key
+        assert not torch.equal(low[key], ref[key]), key  # bfloat16 did run
+        assert torch.equal(again[key], ref[key]), key  # and float32 is back
+    assert all(p.dtype == torch.float32 for p in ac.parameters())
+    assert set_precision(ac, "auto", "cpu") == (torch.bfloat16 if bf16_is_fast("cpu") else torch.float32)
+    set_precision(ac, "float32", "cpu")
+    with pytest.raises(ValueError, match="precision"):
+        set_precision(ac, "fp16", "cpu")

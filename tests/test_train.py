@@ -48,6 +48,21 @@ def test_each_loss_runs_two_iterations(tmp_path, loss):
     assert state["counters"]["iterations"] == 2 and state["counters"]["updates"] > 0
 
 
+def test_bfloat16_precision_trains_with_float32_weights(tmp_path):
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, "exp_name=bf16", "model.precision=bfloat16"))
+    run_dir, _ = prepare_run_dir(cfg)
+    seen = []
+    trainer = Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)])
+    assert trainer.compute_dtype == torch.bfloat16
+    trainer.run()
+    assert len(seen) == 2 and all(torch.isfinite(torch.tensor(m["train/loss_objective"])) for m in seen)
+    state = load(run_dir / "checkpoints" / "last.pt")
+    assert all(v.dtype == torch.float32 for v in state["model"].values() if v.is_floating_point())
+    assert state["config"]["model"]["precision"] == "bfloat16"
+
+
 def first_losses(tmp_path, name):
     from mrta.train.trainer import Trainer, prepare_run_dir
 

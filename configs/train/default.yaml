@@ -23,6 +23,7 @@ collector:
   threads_per_worker: 1       # torch threads per worker process
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
+  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
 ppo:
   loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module

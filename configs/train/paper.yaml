@@ -16,6 +16,7 @@ collector:
   threads_per_worker: 1       # torch threads per worker process
 model:
   preset: paper               # 1,179,569 parameters (paper: 1,179,347)
+  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
 ppo:
   loss: ClipPPOLoss           # Algorithm 1: clipped surrogate
   loss_kwargs: {}             # extra keyword arguments

@@ -16,6 +16,7 @@ collector:
   threads_per_worker: 1       # torch threads per worker process
 model:
   preset: default             # default | paper
+  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
 ppo:
   loss: ClipPPOLoss           # the loss module
   loss_kwargs: {}             # its extra keyword arguments

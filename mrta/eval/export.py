@@ -83,42 +83,10 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
         traced = torch.jit.trace(actor, inputs)
         traced.save(str(tmp))
     else:
-        actor = _fixed_pools(actor, inputs)
         torch.onnx.export(actor, inputs, str(tmp), input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
                           dynamo=True, external_data=False)
     tmp.replace(out)
     return out
-
-
-def _fixed_pools(actor: RobotActor, inputs: tuple[Tensor, ...]) -> RobotActor:
-    """A copy with each ``AdaptiveMaxPool1d`` replaced by the fixed windows it uses for these
-    input sizes (the ONNX exporter has no adaptive max pooling)."""
-    import copy
-
-    actor = copy.deepcopy(actor)
-    lengths: dict[int, int] = {}
-    pools = [(name, m) for name, m in actor.named_modules() if isinstance(m, nn.AdaptiveMaxPool1d)]
-    hooks = [m.register_forward_pre_hook(lambda mod, args: lengths.__setitem__(id(mod), args[0].shape[-1])) for _, m in pools]
-    with torch.no_grad():
-        actor(*inputs)
-    for h in hooks:
-        h.remove()
-    for name, m in pools:
-        parent = actor.get_submodule(name.rsplit(".", 1)[0])
-        setattr(parent, name.rsplit(".", 1)[1], WindowMaxPool1d(lengths[id(m)], int(m.output_size)))
-    return actor
-
-
-class WindowMaxPool1d(nn.Module):
-    """``AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows (exportable)."""
-
-    def __init__(self, n_in: int, n_out: int) -> None:
-        super().__init__()
-        # torch's adaptive windows: [floor(i * n_in / n_out), ceil((i + 1) * n_in / n_out))
-        self.windows = [((i * n_in) // n_out, -((-(i + 1) * n_in) // n_out)) for i in range(n_out)]
-
-    def forward(self, x: Tensor) -> Tensor:
-        return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
 
 
 def load_model(checkpoint: str | Path):

@@ -122,6 +122,19 @@ def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Se
     return nn.Sequential(*layers)
 
 
+class WindowMaxPool1d(nn.Module):
+    """``nn.AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows: the same
+    output, about 4x faster on a CPU, and exportable to ONNX (which has no adaptive pooling)."""
+
+    def __init__(self, n_in: int, n_out: int) -> None:
+        super().__init__()
+        # torch's adaptive windows: [floor(i * n_in / n_out), ceil((i + 1) * n_in / n_out))
+        self.windows = [((i * n_in) // n_out, -((-(i + 1) * n_in) // n_out)) for i in range(n_out)]
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
+
+
 class Encoder(nn.Module):
     """Observation parts to the shared hidden vector (the trunk included)."""
 
@@ -138,7 +151,7 @@ class Encoder(nn.Module):
             ]
             channels, length = out, (length + 2 * (cfg.lidar_kernel // 2) - cfg.lidar_kernel) // 2 + 1
         if cfg.lidar_pool:
-            convs.append(nn.AdaptiveMaxPool1d(cfg.lidar_pool))
+            convs.append(WindowMaxPool1d(length, cfg.lidar_pool))
             length = cfg.lidar_pool
         self.lidar = nn.Sequential(*convs, nn.Flatten(), nn.Linear(channels * length, cfg.lidar_embed), nn.ReLU())
         self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
@@ -149,8 +162,17 @@ class Encoder(nn.Module):
         feature_scale = torch.tensor([cfg.distance_scale, 1.0 / torch.pi, cfg.rate_scale, cfg.rate_scale])
         self.register_buffer("feature_scale", feature_scale.view(4, 1), persistent=False)
         self.register_buffer("lidar_scale", torch.tensor([cfg.lidar_scale, cfg.lidar_rate_scale]).view(2, 1), persistent=False)
+        self.autocast_dtype: torch.dtype | None = None
+        """Run the encoder and trunk under ``torch.autocast`` in this dtype (``set_precision``);
+        the output is float32 either way, so the heads and the loss stay in float32."""
 
-    def forward(
+    def forward(self, *observation: Tensor | None) -> Tensor:
+        if self.autocast_dtype is None:
+            return self._encode(*observation)
+        with torch.autocast(observation[0].device.type, dtype=self.autocast_dtype):
+            return self._encode(*observation).float()
+
+    def _encode(
         self,
         goals: Tensor,
         others: Tensor,
@@ -235,6 +257,34 @@ def make_actor_critic(
         out_keys=[("agents", "state_value")],
     )
     return ActorValueOperator(common, actor, value)
+
+
+Precision = Literal["float32", "bfloat16", "auto"]
+
+
+def bf16_is_fast(device: torch.device | str) -> bool:
+    """Whether bfloat16 matrix products are much faster than float32 here: CUDA with bf16
+    support, or a CPU with AMX tiles (measured 10x on 256-wide products on this project's CPU;
+    without AMX, CPU bfloat16 is emulated and slower than float32)."""
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    amx = getattr(torch.cpu, "_is_amx_tile_supported", None)
+    return device.type == "cpu" and amx is not None and bool(amx())
+
+
+def set_precision(model: ActorValueOperator, precision: Precision, device: torch.device | str) -> torch.dtype:
+    """Set the compute dtype of the encoder and trunk; returns the one in use.
+
+    Parameters, the optimizer and the heads stay float32 (mixed precision): ``bfloat16`` only
+    changes the dtype of the encoder's and trunk's products, in collection and in the loss
+    alike, so the log-probabilities PPO compares come from the same arithmetic.
+    """
+    if precision not in ("float32", "bfloat16", "auto"):
+        raise ValueError(f"precision must be float32, bfloat16 or auto, not {precision!r}")
+    use_bf16 = precision == "bfloat16" or (precision == "auto" and bf16_is_fast(device))
+    model.module[0].module.autocast_dtype = torch.bfloat16 if use_bf16 else None
+    return torch.bfloat16 if use_bf16 else torch.float32
 
 
 def count_parameters(module: nn.Module) -> int:

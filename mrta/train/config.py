@@ -55,6 +55,9 @@ class CollectorConfig:
 class ModelCfg:
     preset: Literal["default", "paper"] = "default"
     """Network size preset (mrta.models.PRESETS)."""
+    precision: Literal["float32", "bfloat16", "auto"] = "float32"
+    """Compute dtype of the encoder and trunk (weights stay float32); auto: bfloat16 where it is
+    fast (a CPU with AMX, CUDA), else float32."""
 
 
 @dataclass(frozen=True)

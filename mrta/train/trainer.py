@@ -32,6 +32,7 @@ from mrta.config import to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
 from mrta.envs import load_scenario
 from mrta.models import ObservationShapes, make_actor_critic
+from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, load
 from mrta.train.config import TrainConfig, config_to_yaml
 from mrta.train.logging import MetricLogger
@@ -105,6 +106,7 @@ class Trainer:
         self.shapes = ObservationShapes.from_spec(probe.observation_spec)
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec)
         self.model.to(self.device)
+        self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
         probe.close()
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
@@ -141,6 +143,8 @@ class Trainer:
             threads_per_worker=cfg.collector.threads_per_worker,
         )
         self.logger = MetricLogger(cfg, run_dir)
+        if self.compute_dtype != torch.float32:
+            self.logger.message(f"model.precision={cfg.model.precision}: encoder and trunk compute in {self.compute_dtype}")
 
     @staticmethod
     def _seed(seed: int) -> None:
