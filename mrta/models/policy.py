@@ -124,7 +124,7 @@ def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Se
 
 class WindowMaxPool1d(nn.Module):
     """``nn.AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows: the same
-    output, about 4x faster on a CPU, and exportable to ONNX (which has no adaptive pooling)."""
+    output and gradient, and exportable to ONNX as it is (ONNX has no adaptive pooling)."""
 
     def __init__(self, n_in: int, n_out: int) -> None:
         super().__init__()
