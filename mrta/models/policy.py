@@ -20,7 +20,7 @@ nothing of the simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 import torch
 from tensordict.nn import CompositeDistribution, TensorDictModule
@@ -280,8 +280,8 @@ def set_precision(model: ActorValueOperator, precision: Precision, device: torch
     changes the dtype of the encoder's and trunk's products, in collection and in the loss
     alike, so the log-probabilities PPO compares come from the same arithmetic.
     """
-    if precision not in ("float32", "bfloat16", "auto"):
-        raise ValueError(f"precision must be float32, bfloat16 or auto, not {precision!r}")
+    if precision not in get_args(Precision):
+        raise ValueError(f"precision must be one of {', '.join(get_args(Precision))}, not {precision!r}")
     use_bf16 = precision == "bfloat16" or (precision == "auto" and bf16_is_fast(device))
     model.module[0].module.autocast_dtype = torch.bfloat16 if use_bf16 else None
     return torch.bfloat16 if use_bf16 else torch.float32
