@@ -3,9 +3,11 @@ the paper-size network; the paper reports 63.7 ms).
 
 For each model preset with its scenario (``default`` on ``full`` with 90 lidar bins as trained,
 ``paper`` on ``paper.yaml``: 75 frames, 360 beams), times one greedy action of one robot
-through: the torchrl policy module (TensorDict in and out), the plain ``RobotActor``, its
-TorchScript trace and its ONNX export under onnxruntime. Median of ``--calls`` calls after a
-warm-up, one torch thread.
+through: the torchrl policy module (TensorDict in and out), the plain ``RobotActor``, and what
+``scripts/export.py`` writes (``inference_actor``: input scales folded into the first layers,
+circular padding as concatenation) as a TorchScript trace and as ONNX under onnxruntime with 1
+and 2 intra-op threads; "ONNX as trained" is the plain ``RobotActor`` exported, for the ratio.
+Median of ``--calls`` calls after a warm-up, one torch thread.
 
     python benchmarks/bench_inference.py --calls 2000
 """
@@ -24,7 +26,7 @@ from tensordict.nn import set_composite_lp_aggregate
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from mrta.envs import make_env
-from mrta.eval.export import INPUT_NAMES, example_inputs, robot_actor
+from mrta.eval.export import INPUT_NAMES, example_inputs, inference_actor, robot_actor
 from mrta.models import ObservationShapes, count_parameters, make_actor_critic
 
 CASES = {"default": ("full", {"observation": {"lidar_bins": 90}}), "paper": ("paper", {})}
@@ -47,14 +49,15 @@ def main() -> None:
     a = p.parse_args()
     torch.set_num_threads(1)
     set_composite_lp_aggregate(False).set()
-    print("| preset | parameters | torchrl policy (TensorDict) | RobotActor (eager) | TorchScript | ONNX Runtime |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    print("| preset | parameters | torchrl policy (TensorDict) | RobotActor (eager) | TorchScript | "
+          "ONNX as trained, 1 thread | ONNX, 1 thread | ONNX, 2 threads |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for preset, (scenario, overrides) in CASES.items():
         print(time_preset(preset, scenario, overrides, a.calls))
 
 
 def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
-    """One table row: the four ways of running one robot's greedy action."""
+    """One table row: the ways of running one robot's greedy action."""
     import onnxruntime as ort
 
     env = make_env(scenario, num_envs=1, **overrides)
@@ -63,24 +66,26 @@ def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
     policy = model.get_policy_operator()
     td = env.reset()
     one = TensorDict({"agents": td["agents"][:, :1]}, batch_size=[1])  # one robot, batch 1
-    actor = robot_actor(model)
+    actor, deployed = robot_actor(model), inference_actor(model)
     x = example_inputs(shapes, (1,))
-    scripted = torch.jit.trace(actor, x)
+    scripted = torch.jit.trace(deployed, x)
+    sessions = {}
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "actor.onnx"
-        torch.onnx.export(actor, x, str(path), input_names=INPUT_NAMES, dynamo=True,
-                          external_data=False, verbose=False)
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        sess = ort.InferenceSession(str(path), opts)
+        for name, module, threads in (("trained", actor, 1), ("1", deployed, 1), ("2", deployed, 2)):
+            path = Path(d) / f"{name}.onnx"
+            torch.onnx.export(module, x, str(path), input_names=INPUT_NAMES, dynamo=True,
+                              external_data=False, verbose=False)
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = threads
+            sessions[name] = ort.InferenceSession(str(path), opts)
     feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         t_policy = median_ms(lambda: policy(one.clone(False)), calls)
         t_eager = median_ms(lambda: actor(*x), calls)
         t_script = median_ms(lambda: scripted(*x), calls)
-    t_onnx = median_ms(lambda: sess.run(None, feed), calls)
+    t_onnx = {name: median_ms(lambda s=s: s.run(None, feed), calls) for name, s in sessions.items()}
     return (f"| {preset} | {count_parameters(model):,} | {t_policy:.3f} ms | {t_eager:.3f} ms | {t_script:.3f} ms | "
-            f"{t_onnx:.3f} ms |")
+            f"{t_onnx['trained']:.3f} ms | {t_onnx['1']:.3f} ms | {t_onnx['2']:.3f} ms |")
 
 if __name__ == "__main__":
     main()

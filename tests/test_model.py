@@ -135,3 +135,28 @@ def test_bfloat16_precision_keeps_float32_outputs_and_weights(setup):
     set_precision(ac, "float32", "cpu")
     with pytest.raises(ValueError, match="precision"):
         set_precision(ac, "fp16", "cpu")
+
+
+@pytest.mark.parametrize("claimed", [True, False])
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_encoder_for_inference_computes_the_same_function(preset, claimed):
+    from mrta.eval.export import example_inputs
+    from mrta.models.policy import PRESETS, Encoder, WrapPad1d
+
+    shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=90, claimed_flags=claimed)
+    torch.manual_seed(0)
+    enc = Encoder(shapes, PRESETS[preset]).eval()
+    fast = enc.for_inference()
+    x = list(example_inputs(shapes, (64,)))
+    x[4] = torch.rand(64, 4) < 0.7  # some goals and robots masked
+    x[5] = torch.rand(64, 3) < 0.7
+    if not claimed:
+        x[6] = None
+    with torch.no_grad():
+        want, got = enc(*x), fast(*x)
+    assert torch.allclose(got, want, atol=1e-5, rtol=1e-4)
+    assert not torch.equal(fast.lidar[1].weight, enc.lidar[0].weight)  # the scale went into the weights
+    assert fast.lidar_scale is None and fast.feature_scale is None and fast.time_scale is None
+    assert isinstance(fast.lidar[0], WrapPad1d)
+    assert all(m.padding_mode == "zeros" and m.padding == (0,) for m in fast.lidar if isinstance(m, torch.nn.Conv1d))
+    assert enc.lidar[0].padding_mode == "circular" and enc.lidar_scale is not None  # the original is untouched

@@ -10,6 +10,7 @@ trained without observation.claimed_flags).
 
 from __future__ import annotations
 
+import copy
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,14 @@ def robot_actor(model) -> RobotActor:
     return RobotActor(encoder, head).eval()
 
 
+def inference_actor(model) -> RobotActor:
+    """The ``RobotActor`` of ``model`` with its encoder ``for_inference`` (input scales folded
+    into the first layers, circular padding as concatenation): the same actions, fewer
+    operators per call (benchmarks/RESULTS.md). A copy: ``model`` is left as it is."""
+    actor = robot_actor(model)
+    return RobotActor(actor.encoder.for_inference(), copy.deepcopy(actor.head)).eval()
+
+
 def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tuple[Tensor, ...]:
     """Random inputs of one robot's observation (``batch`` leading dims)."""
     H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
@@ -75,7 +84,7 @@ class ExportConfig:
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     out = Path(out)
-    actor = robot_actor(load_model(checkpoint))
+    actor = inference_actor(load_model(checkpoint))
     inputs = example_inputs(actor.encoder.shapes, (1,))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")

@@ -19,6 +19,7 @@ nothing of the simulator.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Literal, get_args
 
@@ -135,6 +136,23 @@ class WindowMaxPool1d(nn.Module):
         return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
 
 
+class WrapPad1d(nn.Module):
+    """Circular padding of the last dimension as one concatenation: what ``padding_mode=
+    "circular"`` computes, exported to ONNX as ``Concat`` instead of ``Pad(mode="wrap")``, which
+    ONNX Runtime runs slower and OpenVINO cannot read."""
+
+    def __init__(self, pad: int) -> None:
+        super().__init__()
+        self.pad = pad
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.cat((x[..., -self.pad :], x, x[..., : self.pad]), dim=-1)
+
+
+def _scaled(x: Tensor, scale: Tensor | None) -> Tensor:
+    return x if scale is None else x * scale
+
+
 class Encoder(nn.Module):
     """Observation parts to the shared hidden vector (the trunk included)."""
 
@@ -162,6 +180,7 @@ class Encoder(nn.Module):
         feature_scale = torch.tensor([cfg.distance_scale, 1.0 / torch.pi, cfg.rate_scale, cfg.rate_scale])
         self.register_buffer("feature_scale", feature_scale.view(4, 1), persistent=False)
         self.register_buffer("lidar_scale", torch.tensor([cfg.lidar_scale, cfg.lidar_rate_scale]).view(2, 1), persistent=False)
+        self.register_buffer("time_scale", torch.tensor(cfg.time_scale), persistent=False)
         self.autocast_dtype: torch.dtype | None = None
         """Run the encoder and trunk under ``torch.autocast`` in this dtype (``set_precision``);
         the output is float32 either way, so the heads and the loss stay in float32."""
@@ -184,18 +203,51 @@ class Encoder(nn.Module):
     ) -> Tensor:
         batch = goals.shape[:-3]
         gm = goal_mask.to(goals.dtype)  # [*, G]
-        g = goals * self.feature_scale * gm.unsqueeze(-2).unsqueeze(-3)  # [*, H, 4, G]
+        g = _scaled(goals, self.feature_scale) * gm.unsqueeze(-2).unsqueeze(-3)  # [*, H, 4, G]
         om = other_mask.to(goals.dtype)[..., None, :, None, None] * gm[..., None, None, None, :]
-        o = others * self.feature_scale * om  # [*, H, R-1, 4, G]
+        o = _scaled(others, self.feature_scale) * om  # [*, H, R-1, 4, G]
         parts = [g.reshape(*batch, -1)]
         if self.shapes.claimed_flags:
             parts.append(goal_claimed * gm)
         x_goals = self.goals(torch.cat(parts, dim=-1))
         x_others = self.others(o.reshape(*batch, -1))
-        scan = (lidar * self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
+        scan = _scaled(lidar, self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
         x_lidar = self.lidar(scan).reshape(*batch, -1)
-        x = torch.cat((x_lidar, x_goals, x_others, time * self.cfg.time_scale), dim=-1)
+        x = torch.cat((x_lidar, x_goals, x_others, _scaled(time, self.time_scale)), dim=-1)
         return self.trunk(x)
+
+    def for_inference(self) -> Encoder:
+        """A copy computing the same function with fewer operations per call, for a robot.
+
+        The constant input scales are multiplied into the first layer that reads each input
+        (first convolution, goal and other-robot layers, the trunk's time column), so their
+        element-wise products disappear from the graph, and the circular padding becomes
+        ``WrapPad1d``. Outputs agree with ``self`` up to float rounding (tests); the copy is
+        for evaluation and export, not for training (its parameters are the scaled ones).
+        """
+        enc = copy.deepcopy(self)
+        H, G, R = self.shapes.history, self.shapes.goals, self.shapes.robots
+        layers: list[nn.Module] = []
+        first_conv = True
+        with torch.no_grad():
+            for m in enc.lidar:
+                if isinstance(m, nn.Conv1d):
+                    conv = nn.Conv1d(m.in_channels, m.out_channels, m.kernel_size, stride=m.stride)
+                    conv.weight.copy_(m.weight)
+                    conv.bias.copy_(m.bias)
+                    if first_conv:  # input channel h * 2 + j carries lidar part j of frame h
+                        conv.weight.mul_(self.lidar_scale.repeat(H, 1).view(1, 2 * H, 1))
+                        first_conv = False
+                    layers += [WrapPad1d(m.padding[0]), conv] if m.padding[0] else [conv]
+                else:
+                    layers.append(m)
+            enc.lidar = nn.Sequential(*layers)
+            goal_features = H * 4 * G  # then the G claimed flags, which are not scaled
+            enc.goals[0].weight[:, :goal_features].mul_(self.feature_scale.expand(H, 4, G).reshape(-1))
+            enc.others[0].weight.mul_(self.feature_scale.expand(H, R - 1, 4, G).reshape(-1))
+            enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time is the trunk input's last column
+        enc.feature_scale = enc.lidar_scale = enc.time_scale = None
+        return enc.eval()
 
 
 class PolicyHead(nn.Module):
