@@ -85,20 +85,25 @@ def test_gradients_reach_the_shared_trunk_from_both_heads(setup):
     assert g_pol.abs().sum() > 0 and g_val.abs().sum() > 0
 
 
-def test_lidar_convolution_wraps_around():
-    from mrta.models.policy import Encoder, ModelConfig
+@pytest.mark.parametrize(("bins", "channels", "padded_input"), [(90, (16, 32), True), (45, (16, 32), False), (360, (8, 8, 8), True), (16, (1,), True)])
+def test_lidar_convolutions_are_circular(bins, channels, padded_input):
+    """Beam 359 neighbours beam 0: the encoder's convolutions equal a chain of
+    ``padding_mode="circular"`` convolutions with the same weights, whether it pads the input
+    once (even lengths) or each layer."""
+    from mrta.models.policy import Encoder, ModelConfig, wrap_pad
 
-    shapes = ObservationShapes(history=1, goals=1, robots=2, lidar_bins=16, claimed_flags=False)
-    enc = Encoder(shapes, ModelConfig(lidar_channels=(1,), lidar_kernel=3, lidar_pool=0))
-    conv = enc.lidar[0]
-    assert conv.padding_mode == "circular"
-    x = torch.zeros(1, 2, 16)
-    x[0, 0, 15] = 1.0  # the last beam is a neighbour of the first
+    shapes = ObservationShapes(history=2, goals=1, robots=2, lidar_bins=bins, claimed_flags=False)
+    enc = Encoder(shapes, ModelConfig(lidar_channels=channels, lidar_kernel=5, lidar_pool=0))
+    assert (enc.input_pad > 0) == padded_input
+    convs = [m for m in enc.lidar if isinstance(m, torch.nn.Conv1d)]
+    x = torch.randn(3, 4, bins)
+    ref = x
     with torch.no_grad():
-        conv.weight.fill_(1.0)
-        conv.bias.zero_()
-        y = conv(x)
-    assert y[0, 0, 0].item() == 1.0  # output 0 (beams 15, 0, 1) sees beam 15
+        for conv in convs:
+            ref = torch.relu(torch.nn.functional.conv1d(torch.nn.functional.pad(ref, (2, 2), mode="circular"), conv.weight, conv.bias, stride=2))
+        got = enc.lidar[: 2 * len(convs)](wrap_pad(x, enc.input_pad))
+    assert got.shape == ref.shape
+    assert torch.allclose(got, ref, atol=1e-5)
 
 
 @pytest.mark.parametrize(("n_in", "n_out"), [(23, 4), (90, 4), (45, 7), (5, 5)])
@@ -137,13 +142,14 @@ def test_bfloat16_precision_keeps_float32_outputs_and_weights(setup):
         set_precision(ac, "fp16", "cpu")
 
 
+@pytest.mark.parametrize("bins", [90, 45])
 @pytest.mark.parametrize("claimed", [True, False])
 @pytest.mark.parametrize("preset", ["default", "paper"])
-def test_encoder_for_inference_computes_the_same_function(preset, claimed):
+def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins):
     from mrta.eval.export import example_inputs
-    from mrta.models.policy import PRESETS, Encoder, WrapPad1d
+    from mrta.models.policy import PRESETS, Encoder, WrapPad
 
-    shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=90, claimed_flags=claimed)
+    shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=bins, claimed_flags=claimed)
     torch.manual_seed(0)
     enc = Encoder(shapes, PRESETS[preset]).eval()
     fast = enc.for_inference()
@@ -155,8 +161,10 @@ def test_encoder_for_inference_computes_the_same_function(preset, claimed):
     with torch.no_grad():
         want, got = enc(*x), fast(*x)
     assert torch.allclose(got, want, atol=1e-5, rtol=1e-4)
-    assert not torch.equal(fast.lidar[1].weight, enc.lidar[0].weight)  # the scale went into the weights
+    convs = [m for m in fast.lidar if isinstance(m, torch.nn.Conv1d)]
+    assert not torch.equal(convs[0].weight, enc.lidar[0].weight)  # the scale went into the weights
     assert fast.lidar_scale is None and fast.feature_scale is None and fast.time_scale is None
-    assert isinstance(fast.lidar[0], WrapPad1d)
-    assert all(m.padding_mode == "zeros" and m.padding == (0,) for m in fast.lidar if isinstance(m, torch.nn.Conv1d))
-    assert enc.lidar[0].padding_mode == "circular" and enc.lidar_scale is not None  # the original is untouched
+    assert all(m.padding_mode == "zeros" and m.padding == (0,) for m in convs)  # no Pad(mode="wrap") in ONNX
+    assert any(isinstance(m, WrapPad) for m in fast.lidar) == (enc.input_pad == 0)
+    assert not any(isinstance(m, torch.nn.AdaptiveMaxPool1d) for m in fast.lidar)  # ONNX has none
+    assert enc.lidar_scale is not None  # the original is untouched

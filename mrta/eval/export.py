@@ -47,8 +47,8 @@ def robot_actor(model) -> RobotActor:
 
 def inference_actor(model) -> RobotActor:
     """The ``RobotActor`` of ``model`` with its encoder ``for_inference`` (input scales folded
-    into the first layers, circular padding as concatenation): the same actions, fewer
-    operators per call (benchmarks/RESULTS.md). A copy: ``model`` is left as it is."""
+    into the first layers): the same actions, fewer operators per call
+    (benchmarks/RESULTS.md). A copy: ``model`` is left as it is."""
     actor = robot_actor(model)
     return RobotActor(actor.encoder.for_inference(), copy.deepcopy(actor.head)).eval()
 

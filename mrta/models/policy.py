@@ -125,7 +125,10 @@ def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Se
 
 class WindowMaxPool1d(nn.Module):
     """``nn.AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows: the same
-    output and gradient, and exportable to ONNX as it is (ONNX has no adaptive pooling)."""
+    output and gradient, and exportable to ONNX (which has no adaptive pooling). For
+    ``Encoder.for_inference`` only: in training the native adaptive kernel is faster (its
+    backward scatters stored indices; a per-window ``amax`` backward took about a quarter of
+    the update at 4096-sample minibatches)."""
 
     def __init__(self, n_in: int, n_out: int) -> None:
         super().__init__()
@@ -136,17 +139,11 @@ class WindowMaxPool1d(nn.Module):
         return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
 
 
-class WrapPad1d(nn.Module):
-    """Circular padding of the last dimension as one concatenation: what ``padding_mode=
-    "circular"`` computes, exported to ONNX as ``Concat`` instead of ``Pad(mode="wrap")``, which
-    ONNX Runtime runs slower and OpenVINO cannot read."""
-
-    def __init__(self, pad: int) -> None:
-        super().__init__()
-        self.pad = pad
-
-    def forward(self, x: Tensor) -> Tensor:
-        return torch.cat((x[..., -self.pad :], x, x[..., : self.pad]), dim=-1)
+def wrap_pad(x: Tensor, pad: int) -> Tensor:
+    """Circular padding of the last dimension, as one concatenation (ONNX ``Concat``; torch's
+    ``padding_mode="circular"`` exports as ``Pad(mode="wrap")``, which ONNX Runtime runs slower
+    and OpenVINO cannot read)."""
+    return torch.cat((x[..., -pad:], x, x[..., :pad]), dim=-1) if pad else x
 
 
 def _scaled(x: Tensor, scale: Tensor | None) -> Tensor:
@@ -160,16 +157,25 @@ class Encoder(nn.Module):
         super().__init__()
         self.shapes, self.cfg = shapes, cfg
         H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
+        # Each stride-2 convolution pads circularly by k // 2. Where every layer but the last
+        # halves an even length, its output is itself periodic, so one wider circular pad of
+        # the *input* (k // 2 * (2^n - 1) beams) yields every later layer's padding for free:
+        # the same function without padding copies (and their backward) between layers.
+        pad, lengths = cfg.lidar_kernel // 2, [L]
+        for _ in cfg.lidar_channels:
+            lengths.append((lengths[-1] + 1) // 2)
+        periodic = all(n % 2 == 0 for n in lengths[:-2])
+        self.input_pad = pad * (2 ** len(cfg.lidar_channels) - 1) if periodic else 0
+        """Beams of circular padding added to the scan before the convolutions (0: each pads)."""
         convs: list[nn.Module] = []
-        channels, length = 2 * H, L
+        channels = 2 * H
         for out in cfg.lidar_channels:
-            convs += [
-                nn.Conv1d(channels, out, cfg.lidar_kernel, stride=2, padding=cfg.lidar_kernel // 2, padding_mode="circular"),
-                nn.ReLU(),
-            ]
-            channels, length = out, (length + 2 * (cfg.lidar_kernel // 2) - cfg.lidar_kernel) // 2 + 1
+            layer_pad = {"padding": 0} if periodic else {"padding": pad, "padding_mode": "circular"}
+            convs += [nn.Conv1d(channels, out, cfg.lidar_kernel, stride=2, **layer_pad), nn.ReLU()]
+            channels = out
+        length = self.pool_input_length = lengths[-1]
         if cfg.lidar_pool:
-            convs.append(WindowMaxPool1d(length, cfg.lidar_pool))
+            convs.append(nn.AdaptiveMaxPool1d(cfg.lidar_pool))
             length = cfg.lidar_pool
         self.lidar = nn.Sequential(*convs, nn.Flatten(), nn.Linear(channels * length, cfg.lidar_embed), nn.ReLU())
         self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
@@ -212,18 +218,17 @@ class Encoder(nn.Module):
         x_goals = self.goals(torch.cat(parts, dim=-1))
         x_others = self.others(o.reshape(*batch, -1))
         scan = _scaled(lidar, self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
-        x_lidar = self.lidar(scan).reshape(*batch, -1)
+        x_lidar = self.lidar(wrap_pad(scan, self.input_pad)).reshape(*batch, -1)
         x = torch.cat((x_lidar, x_goals, x_others, _scaled(time, self.time_scale)), dim=-1)
         return self.trunk(x)
 
     def for_inference(self) -> Encoder:
-        """A copy computing the same function with fewer operations per call, for a robot.
-
-        The constant input scales are multiplied into the first layer that reads each input
-        (first convolution, goal and other-robot layers, the trunk's time column), so their
-        element-wise products disappear from the graph, and the circular padding becomes
-        ``WrapPad1d``. Outputs agree with ``self`` up to float rounding (tests); the copy is
-        for evaluation and export, not for training (its parameters are the scaled ones).
+        """A copy for evaluation and export computing the same function with fewer operations
+        per call: the constant input scales multiplied into the first layer that reads each
+        input (first convolution, goal and other-robot layers, the trunk's time column), so
+        their element-wise products leave the graph; any per-layer circular padding becomes
+        ``wrap_pad``; the adaptive pooling becomes ``WindowMaxPool1d`` (exportable). Outputs agree with ``self`` up to float rounding (tests); not for
+        training (the folded parameters are the scaled ones).
         """
         enc = copy.deepcopy(self)
         H, G, R = self.shapes.history, self.shapes.goals, self.shapes.robots
@@ -238,16 +243,29 @@ class Encoder(nn.Module):
                     if first_conv:  # input channel h * 2 + j carries lidar part j of frame h
                         conv.weight.mul_(self.lidar_scale.repeat(H, 1).view(1, 2 * H, 1))
                         first_conv = False
-                    layers += [WrapPad1d(m.padding[0]), conv] if m.padding[0] else [conv]
+                    layers += [WrapPad(m.padding[0]), conv] if m.padding_mode == "circular" else [conv]
+                elif isinstance(m, nn.AdaptiveMaxPool1d):  # ONNX has no adaptive pooling
+                    layers.append(WindowMaxPool1d(self.pool_input_length, m.output_size))
                 else:
                     layers.append(m)
             enc.lidar = nn.Sequential(*layers)
             goal_features = H * 4 * G  # then the G claimed flags, which are not scaled
             enc.goals[0].weight[:, :goal_features].mul_(self.feature_scale.expand(H, 4, G).reshape(-1))
             enc.others[0].weight.mul_(self.feature_scale.expand(H, R - 1, 4, G).reshape(-1))
-            enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time is the trunk input's last column
+            enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time: the trunk input's last column
         enc.feature_scale = enc.lidar_scale = enc.time_scale = None
         return enc.eval()
+
+
+class WrapPad(nn.Module):
+    """``wrap_pad`` as a layer (``Encoder.for_inference`` when the layers pad one by one)."""
+
+    def __init__(self, pad: int) -> None:
+        super().__init__()
+        self.pad = pad
+
+    def forward(self, x: Tensor) -> Tensor:
+        return wrap_pad(x, self.pad)
 
 
 class PolicyHead(nn.Module):
