@@ -168,3 +168,17 @@ def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins)
     assert any(isinstance(m, WrapPad) for m in fast.lidar) == (enc.input_pad == 0)
     assert not any(isinstance(m, torch.nn.AdaptiveMaxPool1d) for m in fast.lidar)  # ONNX has none
     assert enc.lidar_scale is not None  # the original is untouched
+
+
+def test_lidar_max_pool_takes_the_same_values_with_and_without_autograd():
+    from mrta.models.policy import LidarMaxPool
+
+    pool = LidarMaxPool(23, 4)
+    x = torch.randn(5, 3, 23, requires_grad=True)
+    with_grad = pool(x)
+    with torch.no_grad():
+        without = pool(x)
+    assert torch.equal(with_grad, torch.nn.functional.adaptive_max_pool1d(x, 4))
+    assert torch.equal(without, with_grad.detach())
+    (g,) = torch.autograd.grad(with_grad.sum(), x)
+    assert g.sum().item() == 5 * 3 * 4  # one unit of gradient per window maximum

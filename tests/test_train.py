@@ -287,3 +287,26 @@ def test_minibatches_never_leave_a_tiny_remainder(n, size, count):
     lengths = [len(p) for p in parts]
     assert max(lengths) - min(lengths) <= 1  # nearly equal: no single-sample minibatch
     assert sorted(torch.cat(parts).tolist()) == list(range(n))  # every sample once per epoch
+
+
+def test_rollout_values_equal_the_critic_on_every_step_and_next_observation(tmp_path):
+    """Values reused from collection (and shifted for the next observations) are what the
+    critic computes on the batch, including across episode ends (1 s episodes: resets in the
+    batch) and for unused slots (0)."""
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, "exp_name=values", "collector.total_frames=512",
+                                  "env.overrides.episode.t_max=1.0", "env.overrides.robots.count=3"))
+    run_dir, _ = prepare_run_dir(cfg)
+    tr = Trainer(cfg, run_dir)
+    data = next(iter(tr.collector))
+    tr.collector.shutdown()
+    assert data["next", "done"][:, :-1].any()  # resets inside the batch
+    want = data.clone()
+    with torch.no_grad():
+        for root in (want, want["next"]):
+            tr.values(root)
+        tr.rollout_values(data)
+    for key in [("agents", "state_value"), ("next", "agents", "state_value")]:
+        assert torch.allclose(data[key], want[key], atol=1e-5), key
+    assert (data["agents", "state_value"][~data["agents", "slot_active"]] == 0).all()

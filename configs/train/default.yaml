@@ -1,4 +1,6 @@
-# Default training preset: fast on a 2-core CPU. Every key: mrta/train/config.py.
+# Default training preset: many arenas, few large gradient steps in bfloat16 where the CPU has
+# AMX: 20,000 agent-steps/s on a 2-core CPU (benchmarks/RESULTS.md). Every key:
+# mrta/train/config.py. `sample_efficient` is the older, slower-per-frame preset.
 exp_name: run                 # runs/<exp_name>/
 runs_dir: runs                # parent of run directories
 resume: none                  # none | auto | path/to/checkpoint.pt
@@ -14,24 +16,24 @@ env:
         progress: {weight: 1.0}                  # 10 x metres gained towards the nearest goal
         obstacle: {weight: 0.2, clip_max: 0.0}   # eq. 6 as a pure penalty (below 0.49 m)
         time: {weight: 0.1}                      # -0.1 t / T_max: hurry
-  num_envs: 64                # arenas per environment
+  num_envs: 512               # arenas per environment (32 steps each per batch)
   compile: true               # torch.compile the simulator (seconds once per process)
 collector:
   num_workers: 0              # 0: collect in this process; N: N worker processes
-  frames_per_batch: 4096      # environment steps per batch (all workers)
+  frames_per_batch: 16384     # environment steps per batch (all workers)
   total_frames: 10000000      # environment steps to train for
   threads_per_worker: 1       # torch threads per worker process
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
-  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+  precision: auto             # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
 ppo:
   loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module
   gamma: 0.99                 # discount
   lmbda: 0.95                 # GAE lambda
-  epochs: 8                   # passes over each batch
-  minibatch_size: 1024        # acting agent-steps per gradient step
-  lr: 0.0003                  # Adam learning rate
+  epochs: 2                   # passes over each batch
+  minibatch_size: 4096        # acting agent-steps per gradient step
+  lr: 0.001                   # Adam learning rate (few, large steps)
   lr_decay: 1.0               # lr factor per lr_decay_steps optimizer steps (1: constant)
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor
   max_grad_norm: 0.5          # gradient clipping

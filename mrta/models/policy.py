@@ -125,10 +125,9 @@ def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Se
 
 class WindowMaxPool1d(nn.Module):
     """``nn.AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows: the same
-    output and gradient, and exportable to ONNX (which has no adaptive pooling). For
-    ``Encoder.for_inference`` only: in training the native adaptive kernel is faster (its
-    backward scatters stored indices; a per-window ``amax`` backward took about a quarter of
-    the update at 4096-sample minibatches)."""
+    output and gradient, exportable to ONNX (which has no adaptive pooling), and 3-4x faster
+    than torch's adaptive kernel in the forward pass on this project's CPU; its backward (one
+    ``amax`` gradient per window) is 6x slower, hence ``LidarMaxPool``."""
 
     def __init__(self, n_in: int, n_out: int) -> None:
         super().__init__()
@@ -137,6 +136,22 @@ class WindowMaxPool1d(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return torch.stack([x[..., a:b].amax(-1) for a, b in self.windows], dim=-1)
+
+
+class LidarMaxPool(nn.AdaptiveMaxPool1d):
+    """Adaptive max pooling computed the faster way for the pass at hand: ``WindowMaxPool1d``
+    when no gradient is needed (collection, evaluation: the same values), torch's kernel when
+    one is (its backward scatters the stored argmax indices). At 1024 agents per step the
+    native forward was a fifth of the policy's time in collection."""
+
+    def __init__(self, n_in: int, n_out: int) -> None:
+        super().__init__(n_out)
+        self.windows = WindowMaxPool1d(n_in, n_out)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if torch.is_grad_enabled() and x.requires_grad:
+            return super().forward(x)
+        return self.windows(x)
 
 
 def wrap_pad(x: Tensor, pad: int) -> Tensor:
@@ -175,7 +190,7 @@ class Encoder(nn.Module):
             channels = out
         length = self.pool_input_length = lengths[-1]
         if cfg.lidar_pool:
-            convs.append(nn.AdaptiveMaxPool1d(cfg.lidar_pool))
+            convs.append(LidarMaxPool(length, cfg.lidar_pool))
             length = cfg.lidar_pool
         self.lidar = nn.Sequential(*convs, nn.Flatten(), nn.Linear(channels * length, cfg.lidar_embed), nn.ReLU())
         self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())

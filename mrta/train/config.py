@@ -33,7 +33,7 @@ class EnvConfig:
     potential-based progress plus obstacle and time penalties: the paper's eq. 4-6 pay a
     positive reward every step, so hovering near a goal beats reaching it (the paper preset
     keeps them)."""
-    num_envs: int = 64
+    num_envs: int = 512
     """Arenas per environment (per collector worker)."""
     compile: bool = True
     """torch.compile the simulator kernels (a few seconds once per process)."""
@@ -43,7 +43,7 @@ class EnvConfig:
 class CollectorConfig:
     num_workers: int = 0
     """0: collect in the training process (Collector); N >= 1: N worker processes (MultiSyncCollector)."""
-    frames_per_batch: int = 4096
+    frames_per_batch: int = 16384
     """Environment steps per batch, all workers together (each env step holds every robot)."""
     total_frames: int = 10_000_000
     """Environment steps to train for."""
@@ -55,7 +55,7 @@ class CollectorConfig:
 class ModelCfg:
     preset: Literal["default", "paper"] = "default"
     """Network size preset (mrta.models.PRESETS)."""
-    precision: Literal["float32", "bfloat16", "auto"] = "float32"
+    precision: Literal["float32", "bfloat16", "auto"] = "auto"
     """Compute dtype of the encoder and trunk (weights stay float32); auto: bfloat16 where it is
     fast (a CPU with AMX, CUDA), else float32."""
 
@@ -70,11 +70,11 @@ class PPOConfig:
     """Discount factor."""
     lmbda: float = 0.95
     """GAE lambda."""
-    epochs: int = 8
+    epochs: int = 2
     """Passes over each batch."""
-    minibatch_size: int = 1024
+    minibatch_size: int = 4096
     """Active agent-steps per gradient step."""
-    lr: float = 3e-4
+    lr: float = 1e-3
     """Adam learning rate."""
     lr_decay: float = 1.0
     """Multiply the learning rate by this every lr_decay_steps optimizer steps (continuously)."""

@@ -111,7 +111,8 @@ class Trainer:
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
         self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=self.model.get_value_head())
-        # values are filled in by ``values()`` for the robots in the episode only
+        # values: computed with the actions in collection (the collector runs the whole
+        # actor-critic), completed by ``rollout_values()``
         self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
         self.gae.set_keys(**AGENT_KEYS)
         self.optim = torch.optim.Adam(self.model.parameters(), lr=cfg.ppo.lr)
@@ -135,7 +136,7 @@ class Trainer:
         )
         self.collector = make_collector(
             self.env_factory,
-            self.policy,
+            self.model,
             num_workers=cfg.collector.num_workers,
             frames_per_batch=cfg.collector.frames_per_batch,
             device=cfg.device,
@@ -191,12 +192,32 @@ class Trainer:
         value[used] = self.critic(TensorDict({"agents": agents[used]}, batch_size=[int(used.sum())]))["agents", "state_value"]
         agents["state_value"] = value
 
+    def rollout_values(self, data: TensorDictBase) -> None:
+        """``("agents", "state_value")`` of every step and of its next observation, for GAE.
+
+        Each step's value came with its action (the collection policy is the whole
+        actor-critic; unused slots are set to 0 here). A step's next observation is the
+        following step's observation unless its arena reset in between, so the critic runs
+        only on the batch's last step and on the steps that ended an episode (their next
+        observation is the final one, which truncated episodes bootstrap from): a few percent
+        of the batch instead of all of it twice.
+        """
+        agents = data["agents"]
+        agents["state_value"] = agents["state_value"] * agents["slot_active"]
+        nxt = data["next"]
+        fresh = nxt["done"].squeeze(-1).clone()  # [arenas, T]
+        fresh[:, -1] = True
+        value = agents["state_value"].roll(-1, dims=1)
+        ends = nxt[fresh]
+        self.values(ends)
+        value[fresh] = ends["agents", "state_value"]
+        nxt["agents", "state_value"] = value
+
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
         p = self.cfg.ppo
         with torch.no_grad():
-            for root in (data, data["next"]):
-                self.values(root)
+            self.rollout_values(data)
             self.gae(data)
         agents = data["agents"]
         acting = agents["active"].squeeze(-1)

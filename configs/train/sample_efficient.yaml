@@ -1,0 +1,52 @@
+# The default preset until 2026-12-14: 64 arenas, 8 epochs of 1024-sample minibatches, float32.
+# More gradient steps per sample (fewer frames to a result, about 4x slower per frame than
+# `default`); it trained the shipped full-task checkpoint (docs/curriculum.md). Every key:
+# mrta/train/config.py.
+exp_name: run                 # runs/<exp_name>/
+runs_dir: runs                # parent of run directories
+resume: none                  # none | auto | path/to/checkpoint.pt
+seed: 0                       # seeds torch, numpy, the environments and the collector
+device: cpu                   # cpu | cuda[:N]
+env:
+  scenario: full              # configs/scenarios/<name>.yaml or a path
+  overrides:                  # scenario overrides (configs/scenarios keys)
+    observation:
+      lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
+    reward:
+      terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
+        progress: {weight: 1.0}                  # 10 x metres gained towards the nearest goal
+        obstacle: {weight: 0.2, clip_max: 0.0}   # eq. 6 as a pure penalty (below 0.49 m)
+        time: {weight: 0.1}                      # -0.1 t / T_max: hurry
+  num_envs: 64                # arenas per environment
+  compile: true               # torch.compile the simulator (seconds once per process)
+collector:
+  num_workers: 0              # 0: collect in this process; N: N worker processes
+  frames_per_batch: 4096      # environment steps per batch (all workers)
+  total_frames: 10000000      # environment steps to train for
+  threads_per_worker: 1       # torch threads per worker process
+model:
+  preset: default             # default (small, fast) | paper (1.18 M parameters)
+  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+ppo:
+  loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
+  loss_kwargs: {}             # extra keyword arguments of the loss module
+  gamma: 0.99                 # discount
+  lmbda: 0.95                 # GAE lambda
+  epochs: 8                   # passes over each batch
+  minibatch_size: 1024        # acting agent-steps per gradient step
+  lr: 0.0003                  # Adam learning rate
+  lr_decay: 1.0               # lr factor per lr_decay_steps optimizer steps (1: constant)
+  lr_decay_steps: 1000        # optimizer steps per lr_decay factor
+  max_grad_norm: 0.5          # gradient clipping
+  clip_epsilon: 0.2           # PPO clip range
+  critic_coeff: 0.5           # value loss weight (c1)
+  entropy_coeff: 0.01         # entropy bonus weight (c2)
+  normalize_advantage: true   # standardize advantages per minibatch
+logger:
+  backend: csv                # csv | wandb | tensorboard | none
+  wandb_mode: offline         # offline | online | disabled
+  wandb_project: mrta         # wandb project
+  progress_bar: true          # tqdm bar with frames, fps, success rate
+checkpoint:
+  every_frames: 500000        # environment steps between periodic checkpoints
+  keep_last: 3                # periodic checkpoints kept (best.pt and last.pt apart)
