@@ -73,8 +73,9 @@ def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
     with tempfile.TemporaryDirectory() as d:
         for name, module, threads in (("trained", actor, 1), ("1", deployed, 1), ("2", deployed, 2)):
             path = Path(d) / f"{name}.onnx"
-            torch.onnx.export(module, x, str(path), input_names=INPUT_NAMES, dynamo=True,
-                              external_data=False, verbose=False)
+            with torch.no_grad():  # the unfolded actor pools by windows without autograd (exportable)
+                torch.onnx.export(module, x, str(path), input_names=INPUT_NAMES, dynamo=True,
+                                  external_data=False, verbose=False)
             opts = ort.SessionOptions()
             opts.intra_op_num_threads = threads
             sessions[name] = ort.InferenceSession(str(path), opts)
