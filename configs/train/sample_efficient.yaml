@@ -1,7 +1,7 @@
 # The default preset until 2026-12-14: 64 arenas, 8 epochs of 1024-sample minibatches, float32.
-# More gradient steps per sample (fewer frames to a result, about 4x slower per frame than
-# `default`); it trained the shipped full-task checkpoint (docs/curriculum.md). Every key:
-# mrta/train/config.py.
+# More gradient steps per sample (fewer frames to a result, about 5x slower per frame than
+# `default`); it trained the earlier 8.66 M-frame full-task policy (docs/curriculum.md). Every
+# key: mrta/train/config.py.
 exp_name: run                 # runs/<exp_name>/
 runs_dir: runs                # parent of run directories
 resume: none                  # none | auto | path/to/checkpoint.pt
