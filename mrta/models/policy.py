@@ -161,6 +161,17 @@ def wrap_pad(x: Tensor, pad: int) -> Tensor:
     return torch.cat((x[..., -pad:], x, x[..., :pad]), dim=-1) if pad else x
 
 
+class WrapPad(nn.Module):
+    """``wrap_pad`` as a layer (``Encoder.for_inference`` when the layers pad one by one)."""
+
+    def __init__(self, pad: int) -> None:
+        super().__init__()
+        self.pad = pad
+
+    def forward(self, x: Tensor) -> Tensor:
+        return wrap_pad(x, self.pad)
+
+
 def _scaled(x: Tensor, scale: Tensor | None) -> Tensor:
     return x if scale is None else x * scale
 
@@ -242,8 +253,9 @@ class Encoder(nn.Module):
         per call: the constant input scales multiplied into the first layer that reads each
         input (first convolution, goal and other-robot layers, the trunk's time column), so
         their element-wise products leave the graph; any per-layer circular padding becomes
-        ``wrap_pad``; the adaptive pooling becomes ``WindowMaxPool1d`` (exportable). Outputs agree with ``self`` up to float rounding (tests); not for
-        training (the folded parameters are the scaled ones).
+        ``WrapPad``; the adaptive pooling becomes ``WindowMaxPool1d`` (exportable). Outputs
+        agree with ``self`` up to float rounding (tests); not for training (the folded
+        parameters are the scaled ones).
         """
         enc = copy.deepcopy(self)
         H, G, R = self.shapes.history, self.shapes.goals, self.shapes.robots
@@ -270,17 +282,6 @@ class Encoder(nn.Module):
             enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time: the trunk input's last column
         enc.feature_scale = enc.lidar_scale = enc.time_scale = None
         return enc.eval()
-
-
-class WrapPad(nn.Module):
-    """``wrap_pad`` as a layer (``Encoder.for_inference`` when the layers pad one by one)."""
-
-    def __init__(self, pad: int) -> None:
-        super().__init__()
-        self.pad = pad
-
-    def forward(self, x: Tensor) -> Tensor:
-        return wrap_pad(x, self.pad)
 
 
 class PolicyHead(nn.Module):
