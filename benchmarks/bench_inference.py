@@ -71,14 +71,15 @@ def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
     scripted = torch.jit.trace(deployed, x)
     sessions = {}
     with tempfile.TemporaryDirectory() as d:
-        for name, module, threads in (("trained", actor, 1), ("1", deployed, 1), ("2", deployed, 2)):
+        for name, module in (("trained", actor), ("deployed", deployed)):
             path = Path(d) / f"{name}.onnx"
             with torch.no_grad():  # the unfolded actor pools by windows without autograd (exportable)
                 torch.onnx.export(module, x, str(path), input_names=INPUT_NAMES, dynamo=True,
                                   external_data=False, verbose=False)
-            opts = ort.SessionOptions()
-            opts.intra_op_num_threads = threads
-            sessions[name] = ort.InferenceSession(str(path), opts)
+            for threads in (1,) if name == "trained" else (1, 2):
+                opts = ort.SessionOptions()
+                opts.intra_op_num_threads = threads
+                sessions["trained" if name == "trained" else str(threads)] = ort.InferenceSession(str(path), opts)
     feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         t_policy = median_ms(lambda: policy(one.clone(False)), calls)
