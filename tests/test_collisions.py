@@ -3,6 +3,8 @@ import math
 import pytest
 from conftest import MAX, MID, empty_env, place, step
 
+from mrta.envs import CONTACT_CAUSES
+
 
 def drive_until(env, n=40, linear=MAX):
     for k in range(n):
@@ -31,6 +33,38 @@ def test_robot_collides_and_episode_ends(kwargs):
     assert nxt["agents", "reward"][0, 0, 0].item() == -100.0
     assert nxt["agents", "reward_terms", "collision"][0, 0, 0].item() == -100.0
     assert nxt["done"][0, 0] and nxt["terminated"][0, 0] and not nxt["truncated"][0, 0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "linear", "cause", "struck"),
+    [
+        ({"robots": [(0.5, 2.5, math.pi)]}, MAX, "wall", False),  # drives into the west wall
+        ({"robots": [(1.0, 2.5, 0.0)], "circle": (1.9, 2.5, 0.3)}, MAX, "static_obstacle", False),
+        ({"robots": [(1.0, 2.5, 0.0)], "box": (1.9, 2.5, 0.2, 0.4, 0.3)}, MAX, "static_obstacle", False),
+        ({"robots": [(1.0, 2.5, 0.0)], "moving": (1.8, 2.5, 0.2, -0.2, 0.0)}, MAX, "moving_obstacle", False),
+        ({"robots": [(1.0, 2.5, 0.0)], "moving": (1.8, 2.5, 0.2, -0.2, 0.0)}, MID, "moving_obstacle", True),  # standing
+        ({"robots": [(1.0, 2.5, math.pi)], "moving": (1.8, 2.5, 0.2, -0.4, 0.0)}, 12, "moving_obstacle", True),  # fleeing
+    ],
+)
+def test_collision_cause_names_what_was_hit_and_who_moved(kwargs, linear, cause, struck):
+    env = empty_env()
+    place(env, goals=[(4.0, 4.5)], **kwargs)
+    k, nxt = drive_until(env, n=60, linear=linear)
+    assert k is not None, "no collision reported"
+    assert CONTACT_CAUSES[nxt["agents", "collision_cause"][0, 0, 0].item()] == cause
+    assert nxt["agents", "collision_struck"][0, 0, 0].item() is struck
+
+
+def test_collision_cause_robot_robot_and_none_otherwise():
+    env = empty_env(robots={"count": 2}, goals={"count": 2})
+    place(env, robots=[(2.0, 2.5, 0.0), (3.0, 2.5, math.pi)], goals=[(0.5, 0.5), (4.5, 4.5)])
+    for _ in range(30):
+        nxt = step(env, [MAX, MID, MID, MID], MID)  # robot 0 drives into robot 1, which stands
+        if nxt["agents", "collision"][0, :2].any():
+            break
+        assert nxt["agents", "collision_cause"].eq(0).all()  # no collision: code 0 ("none")
+    assert [CONTACT_CAUSES[c] for c in nxt["agents", "collision_cause"][0, :2, 0].tolist()] == ["robot", "robot"]
+    assert nxt["agents", "collision_struck"][0, :2, 0].tolist() == [False, True]
 
 
 def test_collision_happens_at_contact_distance():

@@ -255,3 +255,25 @@ def test_shipped_checkpoint_runs_on_the_full_task(tmp_path):
     assert eval_main(args) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["episodes"] == 2 and 0.0 <= report["goal_rate"] <= 1.0
+
+
+def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_path, capsys):
+    from mrta.eval.compare import main as compare_main
+    from mrta.eval.compare import paired
+
+    def rec(i, success, span):
+        return {"index": i, "layout_seed": 100 + i, "success": success, "makespan": span if success else None}
+
+    a = [rec(0, True, 10.0), rec(1, True, 20.0), rec(2, False, None), rec(3, True, 30.0)]
+    b = [rec(0, True, 5.0), rec(1, False, None), rec(2, True, 8.0), rec(3, True, 15.0)]
+    out = paired(a, b)
+    assert out["success_a"] == 0.75 and out["success_b"] == 0.75 and out["success_diff"] == 0.0
+    assert out["both_succeeded"] == 2 and out["makespan_ratio"] == pytest.approx(40.0 / 20.0)
+    lo, hi = out["makespan_ratio_ci95"]
+    assert lo == pytest.approx(2.0) and hi == pytest.approx(2.0)  # every paired episode has ratio 2
+    for name, records in (("a", a), ("b", b[:3])):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"]) == 2  # episode 3 only in a
+    assert "different episodes" in capsys.readouterr().err
+    assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2

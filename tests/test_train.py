@@ -41,6 +41,19 @@ def test_smoke_preset_runs_from_the_command_line(tmp_path):
     assert state["counters"]["frames"] == 512 and state["counters"]["iterations"] == 2
 
 
+def test_periodic_validation_logs_eval_metrics_and_chooses_best(tmp_path):
+    args = smoke(tmp_path, "exp_name=val", "eval.every_frames=256", "eval.episodes=4", "eval.num_envs=2")
+    assert main(args) == 0
+    run = tmp_path / "val"
+    events = (run / "events.log").read_text()
+    assert events.count("validation at") == 2 and "seed 1001" in events
+    rows = (run / "logs" / "scalars" / "eval" / "success_rate.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows] == [256, 512]
+    assert (run / "checkpoints" / "best.pt").is_file()
+    best = load(run / "checkpoints" / "best.pt")["counters"]
+    assert best["best_success"] >= 0.0 and best["next_validation"] == 512
+
+
 @pytest.mark.parametrize("loss", ["ClipPPOLoss", "KLPENPPOLoss", "PPOLoss", "A2CLoss"])
 def test_each_loss_runs_two_iterations(tmp_path, loss):
     assert main(smoke(tmp_path, f"exp_name={loss}", f"ppo.loss={loss}")) == 0
@@ -114,6 +127,7 @@ def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
         ("preset=nope", r"preset 'nope'"),
         ("ppo.loss=NoSuchLoss", r"unknown loss"),
         ("justaword", r"not key=value"),
+        ("eval.num_envs=3", r"eval.num_envs must be >= 1 and divide eval.episodes"),
     ],
 )
 def test_bad_config_exits_nonzero_and_creates_nothing(tmp_path, capsys, arg, match):

@@ -9,6 +9,8 @@ device: cpu                   # cpu | cuda[:N]
 env:
   scenario: full              # configs/scenarios/<name>.yaml or a path
   overrides:                  # scenario overrides (configs/scenarios keys)
+    robots:
+      max_reverse_speed: 0.0  # linear bins 0 .. 0.26 m/s, forward only (a TurtleBot3 drives forward)
     observation:
       lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
     reward:
@@ -34,7 +36,7 @@ ppo:
   epochs: 2                   # passes over each batch
   minibatch_size: 4096        # acting agent-steps per gradient step
   lr: 0.001                   # Adam learning rate (few, large steps)
-  lr_decay: 1.0               # lr factor per lr_decay_steps optimizer steps (1: constant)
+  lr_decay: 0.97              # lr factor per lr_decay_steps optimizer steps (1: constant); ~0.15 after 2 h
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor
   max_grad_norm: 0.5          # gradient clipping
   clip_epsilon: 0.2           # PPO clip range
@@ -49,3 +51,8 @@ logger:
 checkpoint:
   every_frames: 500000        # environment steps between periodic checkpoints
   keep_last: 3                # periodic checkpoints kept (best.pt and last.pt apart)
+eval:
+  every_frames: 0             # deterministic validation episodes every this many env steps (0: never); best.pt on them
+  episodes: 200               # validation episodes per evaluation
+  seed: 1001                  # validation seed (docs/results.md#seeds); never the seed results are reported on
+  num_envs: 100               # arenas run together (divides episodes)

@@ -1,6 +1,14 @@
 """Simulation: scenario spec, batched world, lidar, rewards and the TorchRL environment."""
 
-from mrta.envs.env import ACTION_BINS, ACTION_KEYS, MultiRobotEnv, action_to_unit, make_env
+from mrta.envs.env import (
+    ACTION_BINS,
+    ACTION_KEYS,
+    MultiRobotEnv,
+    action_to_unit,
+    bin_speeds,
+    make_env,
+)
+from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import REWARD_TERMS, RewardInputs, register_reward_term
 from mrta.envs.scenario import ScenarioError, ScenarioSpec, load_scenario
 from mrta.envs.sim import SpawnError
@@ -8,6 +16,7 @@ from mrta.envs.sim import SpawnError
 __all__ = [
     "ACTION_BINS",
     "ACTION_KEYS",
+    "CONTACT_CAUSES",
     "REWARD_TERMS",
     "MultiRobotEnv",
     "RewardInputs",
@@ -15,6 +24,7 @@ __all__ = [
     "ScenarioSpec",
     "SpawnError",
     "action_to_unit",
+    "bin_speeds",
     "load_scenario",
     "make_env",
     "register_reward_term",

@@ -6,8 +6,10 @@ Batch size ``[B]``, agent dimension ``R`` (the robot slots). Per-agent entries l
 ``done`` and ``terminated``, TorchRL resets an environment only when its episode is over.
 
 Actions are two categorical indices per robot, ``("agents", "action", "linear")`` and
-``("agents", "action", "angular")``, each in ``[0, bins)`` and mapped linearly to ``[-1, 1]``
-and then to the robot's speed limits.
+``("agents", "action", "angular")``, each in ``[0, bins)`` and mapped to velocities by
+``bin_speeds``. ``("agents", "collision_cause")`` says what a colliding robot touched (a code
+into ``CONTACT_CAUSES``) and ``("agents", "collision_struck")`` whether it was hit while
+standing or moving away rather than driving into it.
 """
 
 from __future__ import annotations
@@ -20,17 +22,33 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from mrta.envs.observation import Observer
+from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.sim import make_world
 
 ACTION_BINS = 17
 ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))
+TWIST_KEY = ("agents", "twist")
+"""Optional ``[B, R, 2]`` (m/s, rad/s) commands that replace the bins when a step's input holds
+them, clipped to the speed limits: for classical baselines, to measure what the 17 bins cost.
+Not part of the action spec; the learned policy always acts through the bins."""
 
 
 def action_to_unit(index: torch.Tensor, bins: int = ACTION_BINS) -> torch.Tensor:
     """Category ``0..bins-1`` to ``[-1, 1]`` (the paper's discretisation; the middle bin is 0)."""
     return index.to(torch.float32) * (2.0 / (bins - 1)) - 1.0
+
+
+def bin_speeds(spec: ScenarioSpec, linear: torch.Tensor, angular: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Linear (m/s) and angular (rad/s) velocity of the action bins ``linear``, ``angular``:
+    angular bins span ``[-max_angular_speed, max_angular_speed]``, linear bins span
+    ``[-max_reverse_speed, max_linear_speed]`` evenly (by default the paper's ``[-1, 1]`` times
+    the speed limit, middle bin 0)."""
+    r = spec.robots
+    fwd = r.max_linear_speed
+    rev = fwd if r.max_reverse_speed is None else r.max_reverse_speed
+    return 0.5 * (fwd + rev) * action_to_unit(linear) + 0.5 * (fwd - rev), action_to_unit(angular) * r.max_angular_speed
 
 
 class MultiRobotEnv(EnvBase):
@@ -53,8 +71,6 @@ class MultiRobotEnv(EnvBase):
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self.R, self.G = spec.robots.slots, spec.goals.slots
-        self._lin_scale = spec.robots.max_linear_speed
-        self._ang_scale = spec.robots.max_angular_speed
         self._make_specs()
         self._check_spawnable()
 
@@ -80,6 +96,8 @@ class MultiRobotEnv(EnvBase):
             active=flag(R, 1),
             slot_active=flag(R, 1),
             collision=flag(R, 1),
+            collision_cause=Categorical(len(CONTACT_CAUSES), shape=(B, R, 1), dtype=torch.int64, device=dev),
+            collision_struck=flag(R, 1),
             reached_goal=flag(R, 1),
             at_claimed_goal=flag(R, 1),
             claimed_goal=Unbounded(shape=(B, R, 1), dtype=torch.int64, device=dev),
@@ -170,6 +188,8 @@ class MultiRobotEnv(EnvBase):
         out.update({"done": false, "terminated": false, "truncated": false.clone()})
         out["agents"].update({"done": agent_done, "terminated": agent_done.clone(), "truncated": torch.zeros_like(agent_done)})
         out["agents", "collision"] = torch.zeros_like(agent_done)
+        out["agents", "collision_cause"] = torch.zeros(*self.batch_size, self.R, 1, dtype=torch.int64, device=self.device)
+        out["agents", "collision_struck"] = torch.zeros_like(agent_done)
         out["agents", "reached_goal"] = torch.zeros_like(agent_done)
         out["agents", "at_claimed_goal"] = torch.zeros_like(agent_done)
         out["agents", "reward_terms"] = {n: torch.zeros(*self.batch_size, self.R, 1, device=self.device) for n in self._term_names}
@@ -197,7 +217,7 @@ class MultiRobotEnv(EnvBase):
         w = self.world
         names = ("robot_pos", "robot_yaw", "robot_cmd", "robot_active", "robot_done", "goal_pos", "goal_active",
                  "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
-                 "mov_pos", "mov_r", "mov_active", "arena_size", "time", "tolerance")
+                 "mov_pos", "mov_vel", "mov_r", "mov_active", "arena_size", "time", "tolerance")
         out = {n: getattr(w, n).clone() for n in names}
         out["robot_radius"] = torch.tensor(self.spec.robots.radius)
         return out
@@ -223,7 +243,8 @@ class MultiRobotEnv(EnvBase):
         return torch.where(robot_active.unsqueeze(-1), (ranges + noise).clamp(lid.range_min, lid.range_max), 0.0)
 
     def _actions(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """The two action indices as unit commands; a clear error for a wrong dtype, shape or range."""
+        """The two action indices as velocity commands (``bin_speeds``); a clear error for a
+        wrong dtype, shape or range."""
         out = []
         expected = (*self.batch_size, self.R)
         for key in ACTION_KEYS:
@@ -234,17 +255,26 @@ class MultiRobotEnv(EnvBase):
                 raise ValueError(f"{key} must have shape {list(expected)}, got {list(index.shape)}")
             out.append(index)
         lin, ang = out
+        twist = tensordict.get(TWIST_KEY, None)
+        if twist is not None:  # continuous commands (baselines measuring what the bins cost)
+            r = self.spec.robots
+            rev = r.max_linear_speed if r.max_reverse_speed is None else r.max_reverse_speed
+            twist = twist.to(self.device, torch.float32)
+            if tuple(twist.shape) != (*expected, 2):
+                raise ValueError(f"{TWIST_KEY} must have shape {[*expected, 2]}, got {list(twist.shape)}")
+            return (twist[..., 0].clamp(-rev, r.max_linear_speed),
+                    twist[..., 1].clamp(-r.max_angular_speed, r.max_angular_speed))
         if bool(((lin < 0) | (lin >= ACTION_BINS) | (ang < 0) | (ang >= ACTION_BINS)).any()):  # one sync
             for key, index in zip(ACTION_KEYS, out, strict=True):
                 lo, hi = int(index.min()), int(index.max())
                 if lo < 0 or hi >= ACTION_BINS:
                     raise ValueError(f"{key} must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
-        return action_to_unit(lin), action_to_unit(ang)
+        return bin_speeds(self.spec, lin, ang)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
-        lin, ang = self._actions(tensordict)
-        ev = w.step(lin * self._lin_scale, ang * self._ang_scale)
+        v, omega = self._actions(tensordict)
+        ev = w.step(v, omega)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
         lidar = self._sense(w.lidar(), w.robot_active)
@@ -271,6 +301,8 @@ class MultiRobotEnv(EnvBase):
             "reward": reward.unsqueeze(-1),
             "done": a_term | a_trunc, "terminated": a_term, "truncated": a_trunc,
             "collision": ev.collided.unsqueeze(-1),
+            "collision_cause": ev.cause.unsqueeze(-1),
+            "collision_struck": ev.struck.unsqueeze(-1),
             "reached_goal": ev.claimed.unsqueeze(-1),
             "at_claimed_goal": (ev.occupied & ev.acting).unsqueeze(-1),
         })

@@ -123,6 +123,60 @@ def robot_hits(
     return torch.minimum(torch.minimum(gap, dm), drr) < robot_radius
 
 
+CONTACT_CAUSES = ("none", "robot", "moving_obstacle", "static_obstacle", "wall")
+"""``collision_cause`` codes: what a colliding robot touched (0: no collision)."""
+
+
+def kind_gaps(
+    p: Tensor,
+    robot_pos: Tensor,
+    robot_active: Tensor,
+    robot_radius: float,
+    mov_pos: Tensor,
+    mov_r: Tensor,
+    mov_active: Tensor,
+    box_pos: Tensor,
+    box_half: Tensor,
+    box_yaw: Tensor,
+    box_active: Tensor,
+    circ_pos: Tensor,
+    circ_r: Tensor,
+    circ_active: Tensor,
+    arena_size: Tensor,
+) -> Tensor:
+    """``[B, R, 4]`` free distance from a robot disc centred at ``p[:, r]`` to the nearest other
+    robot, moving obstacle, static obstacle and wall (the order of ``CONTACT_CAUSES[1:]``)."""
+    R = p.shape[1]
+    others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=p.device)
+    d_robot = masked_min((p.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1), others) - 2 * robot_radius
+    d_mov = masked_min(circle_sdf(p, mov_pos, mov_r)[0], mov_active.unsqueeze(1)) - robot_radius
+    g_box = masked_min(box_sdf(p, box_pos, box_half, box_yaw)[0], box_active.unsqueeze(1))
+    g_circ = masked_min(circle_sdf(p, circ_pos, circ_r)[0], circ_active.unsqueeze(1))
+    d_static = torch.minimum(g_box, g_circ) - robot_radius
+    return torch.stack((d_robot, d_mov, d_static, wall_gap(p, arena_size) - robot_radius), dim=-1)
+
+
+def contact_causes(
+    robot_pos: Tensor, robot_yaw: Tensor, v: Tensor, collided: Tensor, robot_active: Tensor, robot_radius: float,
+    mov_pos: Tensor, mov_r: Tensor, mov_active: Tensor, *shapes: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """What each robot in ``collided`` (``[B, R]``) touched and whether it was struck.
+
+    Returns ``[B, R]`` codes into ``CONTACT_CAUSES`` (the nearest kind of thing; 0 where no
+    collision) and ``[B, R]`` ``struck``: the robot's own commanded motion ``v`` (signed, along
+    its heading) did not close the gap to what it touched, i.e. it stood still or moved away
+    and was hit; otherwise it drove into it.
+    """
+    args = (robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, *shapes)
+    gaps = kind_gaps(robot_pos, *args)
+    kind = gaps.argmin(-1, keepdim=True)  # [B, R, 1]
+    step = 1e-3 * torch.sign(v).unsqueeze(-1) * torch.stack((robot_yaw.cos(), robot_yaw.sin()), -1)
+    ahead = kind_gaps(robot_pos + step, *args).gather(-1, kind)
+    closing = ahead < gaps.gather(-1, kind) - 1e-7
+    cause = torch.where(collided, kind.squeeze(-1) + 1, 0)
+    return cause, collided & ~closing.squeeze(-1)
+
+
 def substep(
     robot_pos: Tensor,
     robot_yaw: Tensor,

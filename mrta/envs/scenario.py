@@ -39,7 +39,11 @@ class Robots:
     radius: float = 0.2
     """Collision radius in metres (TurtleBot3 Waffle Pi footprint is about 0.2 m)."""
     max_linear_speed: float = 0.26
-    """m/s; action +1 maps to this forward speed, -1 to the same speed backwards."""
+    """m/s; the last linear bin (action +1) drives forward at this speed."""
+    max_reverse_speed: float | None = None
+    """m/s; the first linear bin (action -1) drives backwards at this speed, and the bins in
+    between are evenly spaced. ``null``: ``max_linear_speed`` (the paper's symmetric mapping,
+    middle bin 0); ``0``: forward only, the 17 bins from 0 to ``max_linear_speed``."""
     max_angular_speed: float = 1.82
     """rad/s; action +1 maps to this counter-clockwise turn rate."""
 
@@ -294,6 +298,9 @@ def _check_ranges(s: ScenarioSpec) -> None:
     }
     for key, v in positive.items():
         need(v > 0, key, f"must be > 0, got {v}")
+    rev = s.robots.max_reverse_speed
+    need(rev is None or 0 <= rev <= s.robots.max_linear_speed, "robots.max_reverse_speed",
+         f"must be null or in [0, robots.max_linear_speed={s.robots.max_linear_speed}], got {rev}")
     non_negative = {
         "moving_obstacles.speed": s.moving_obstacles.speed,
         "lidar.range_min": s.lidar.range_min,

@@ -40,6 +40,10 @@ class StepEvents:
     """Robots that were driving at the start of the step."""
     collided: Tensor
     """Robots that touched a wall, an obstacle or another robot."""
+    cause: Tensor
+    """What each colliding robot touched: a code into ``physics.CONTACT_CAUSES`` (0: no collision)."""
+    struck: Tensor
+    """Colliding robots whose own motion did not close the gap (standing, or moving away)."""
     claimed: Tensor
     """Robots that reached an unclaimed goal and claimed it."""
     occupied: Tensor
@@ -151,6 +155,7 @@ class World:
             "episode.control_period": (stage.episode.control_period, base.episode.control_period),
             "robots.max_linear_speed": (stage.robots.max_linear_speed, base.robots.max_linear_speed),
             "robots.max_angular_speed": (stage.robots.max_angular_speed, base.robots.max_angular_speed),
+            "robots.max_reverse_speed": (stage.robots.max_reverse_speed, base.robots.max_reverse_speed),
             "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
             "sim": (stage.sim, base.sim),
         }
@@ -445,6 +450,10 @@ class World:
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
         moving, collided = self._integrate(v, w, acting)
+        cause, struck = physics.contact_causes(
+            self.robot_pos, self.robot_yaw, v, collided, self.robot_active, self.spec.robots.radius,
+            self.mov_pos, self.mov_r, self.mov_active, *self._shapes(),
+        )
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
 
@@ -471,7 +480,7 @@ class World:
         terminated = success | crash_end | all_stopped
         truncated = (self.time >= self.t_max - 1e-6) & ~terminated
         self.last_success = success
-        return StepEvents(acting, collided, claimed, occupied, success, terminated, truncated)
+        return StepEvents(acting, collided, cause, struck, claimed, occupied, success, terminated, truncated)
 
     def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
         """Move robots and moving obstacles through one control period in ``spec.substeps``

@@ -23,7 +23,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 from tensordict import TensorDictBase
 
-from mrta.envs.env import ACTION_BINS
+from mrta.envs.env import ACTION_BINS, bin_speeds
 from mrta.envs.scenario import ScenarioSpec
 
 BaselineName = Literal["hungarian", "greedy", "random"]
@@ -34,10 +34,10 @@ class DynamicWindowController:
 
     def __init__(self, spec: ScenarioSpec, *, horizon: float = 1.5, samples: int = 5, margin: float = 0.06,
                  clearance_weight: float = 0.3, nearest: int = 16) -> None:
-        unit = torch.linspace(-1.0, 1.0, ACTION_BINS)
-        lin_bins = torch.arange(ACTION_BINS // 2, ACTION_BINS)  # forward speeds only (0 .. max)
-        v = unit[lin_bins] * spec.robots.max_linear_speed
-        w = unit * spec.robots.max_angular_speed
+        bins = torch.arange(ACTION_BINS)
+        v, w = bin_speeds(spec, bins, bins)
+        lin_bins = bins[v >= 0]  # forward speeds only (0 .. max)
+        v = v[lin_bins]
         vv, ww = torch.meshgrid(v, w, indexing="ij")
         self.lin_index = lin_bins.view(-1, 1).expand_as(vv).reshape(-1)
         self.ang_index = torch.arange(ACTION_BINS).view(1, -1).expand_as(vv).reshape(-1)
@@ -95,8 +95,44 @@ class DynamicWindowController:
         if stuck.any():
             open_dir = self.angles[lidar[stuck].argmax(-1)]
             turn = torch.where(torch.remainder(open_dir, 2 * math.pi) < math.pi, ACTION_BINS - 1, 0)
-            lin[stuck], ang[stuck] = ACTION_BINS // 2, turn
+            lin[stuck], ang[stuck] = self.lin_index[0], turn
         return lin, ang
+
+
+def assign_goals(td: TensorDictBase, rule: Literal["hungarian", "greedy"] = "hungarian") -> torch.Tensor:
+    """``[B, R]`` the goal each driving robot heads for (-1: none), from the observation.
+
+    ``hungarian``: the assignment of free (unclaimed) goals to driving robots that minimises the
+    summed straight-line distance (``scipy.optimize.linear_sum_assignment``); called every step,
+    so a goal claimed by someone else is re-assigned at once. ``greedy``: each robot's nearest
+    free goal, shared or not.
+    """
+    agents = td["agents"]
+    obs = agents["observation"]
+    dist = obs["goals"][:, :, 0, 0]  # [B, R, G] newest frame, distance channel
+    mask = obs["goal_mask"]
+    claimed = agents["claimed_goal"].squeeze(-1)  # [B, R]
+    B, R, G = dist.shape
+    taken = torch.zeros(B, G, dtype=torch.bool)
+    rows = claimed >= 0
+    taken[rows.nonzero()[:, 0], claimed[rows]] = True
+    free = mask & ~taken.unsqueeze(1)
+    driving = agents["active"].squeeze(-1)
+    cost = torch.where(free, dist, torch.inf)
+    if rule == "greedy":
+        target = cost.argmin(-1)
+        return torch.where(free.any(-1) & driving, target, -1)
+    target = torch.full((B, R), -1, dtype=torch.long)
+    big = 1e6
+    for b in range(B):  # a few robots and goals per arena: scipy's solver is microseconds
+        r_idx = driving[b].nonzero().squeeze(-1)
+        g_idx = free[b].any(0).nonzero().squeeze(-1)
+        if r_idx.numel() == 0 or g_idx.numel() == 0:
+            continue
+        c = cost[b][r_idx][:, g_idx].clamp(max=big).numpy()
+        rows_, cols = linear_sum_assignment(c)
+        target[b, r_idx[rows_]] = g_idx[cols]
+    return target
 
 
 class ScriptedPolicy:
@@ -111,32 +147,7 @@ class ScriptedPolicy:
 
     def targets(self, td: TensorDictBase) -> torch.Tensor:
         """``[B, R]`` the goal each robot drives to (-1: none)."""
-        agents = td["agents"]
-        obs = agents["observation"]
-        dist = obs["goals"][:, :, 0, 0]  # [B, R, G] newest frame, distance channel
-        mask = obs["goal_mask"]
-        claimed = agents["claimed_goal"].squeeze(-1)  # [B, R]
-        B, R, G = dist.shape
-        taken = torch.zeros(B, G, dtype=torch.bool)
-        rows = claimed >= 0
-        taken[rows.nonzero()[:, 0], claimed[rows]] = True
-        free = mask & ~taken.unsqueeze(1)
-        driving = agents["active"].squeeze(-1)
-        cost = torch.where(free, dist, torch.inf)
-        if self.rule == "greedy":
-            target = cost.argmin(-1)
-            return torch.where(free.any(-1) & driving, target, -1)
-        target = torch.full((B, R), -1, dtype=torch.long)
-        big = 1e6
-        for b in range(B):  # a few robots and goals per arena: scipy's solver is microseconds
-            r_idx = driving[b].nonzero().squeeze(-1)
-            g_idx = free[b].any(0).nonzero().squeeze(-1)
-            if r_idx.numel() == 0 or g_idx.numel() == 0:
-                continue
-            c = cost[b][r_idx][:, g_idx].clamp(max=big).numpy()
-            rows_, cols = linear_sum_assignment(c)
-            target[b, r_idx[rows_]] = g_idx[cols]
-        return target
+        return assign_goals(td, "greedy" if self.rule == "greedy" else "hungarian")
 
     @torch.no_grad()
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
@@ -153,7 +164,7 @@ class ScriptedPolicy:
             dist = obs["goals"][:, :, 0, 0].gather(-1, g).squeeze(-1)
             bearing = obs["goals"][:, :, 0, 1].gather(-1, g).squeeze(-1)
             lidar = obs["lidar"][:, :, 0, 0]  # [B, R, L] newest ranges
-            lin = torch.full((B, R), ACTION_BINS // 2, dtype=torch.long)
+            lin = torch.full((B, R), int(self.controller.lin_index[0]), dtype=torch.long)  # stand still
             ang = torch.full((B, R), ACTION_BINS // 2, dtype=torch.long)
             if has.any():
                 lin[has], ang[has] = self.controller(dist[has], bearing[has], lidar[has])

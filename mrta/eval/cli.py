@@ -1,8 +1,11 @@
 """``python scripts/eval.py checkpoint=PATH episodes=N seed=S scenario=full policy=checkpoint out=DIR``
 
-Runs a learned policy (``policy=checkpoint``) or a classical baseline (``policy=hungarian``,
-``greedy``, ``random``) through the same environment and harness, and writes
-``DIR/report.json``, ``DIR/report.md``, trajectory plots and an episode GIF; prints the tables.
+Runs a learned policy (``policy=checkpoint``) or a classical baseline (``policy=orca``, ``hl``,
+``hrvo``: Hungarian assignment + a navground behaviour, needs ``pip install 'mrta[baselines]'``;
+``hungarian``, ``greedy``: assignment + dynamic window; ``random``) through the same environment
+and harness, and writes ``DIR/report.json``, ``DIR/report.md``, ``DIR/episodes.jsonl`` (one
+record per episode, for paired comparisons), trajectory plots and an episode GIF; prints the
+tables.
 ``backend=pymunk`` runs the same episodes with contact physics (docs/pymunk.md), and
 ``sim_to_sim=true`` runs them on both backends and reports the success gap.
 Every argument is checked before anything is written; an existing report is never overwritten.
@@ -13,18 +16,25 @@ from __future__ import annotations
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from mrta.config import ConfigError, build, cli_args, merge, to_dict
+from mrta.config import ConfigError, build, cli_args, merge, nest, to_dict
+from mrta.eval.navground import BEHAVIORS, MissingExtraError, NavgroundParams
 from mrta.train.config import parse_overrides
 
 
 @dataclass(frozen=True)
 class EvalConfig:
-    policy: Literal["checkpoint", "hungarian", "greedy", "random"] = "checkpoint"
-    """The learned policy of `checkpoint`, or a baseline (mrta.eval.baselines)."""
+    policy: Literal["checkpoint", "orca", "hl", "hrvo", "hungarian", "greedy", "random"] = "checkpoint"
+    """The learned policy of `checkpoint`, or a baseline (mrta.eval.navground, mrta.eval.baselines)."""
+    info: Literal["privileged"] = "privileged"
+    """orca/hl/hrvo: what the behaviour knows; privileged: true poses and velocities of everything."""
+    quantize: bool = True
+    """orca/hl/hrvo: send commands through the nearest of the 17 x 17 action bins (false: the twist itself)."""
+    navground: NavgroundParams = field(default_factory=NavgroundParams)
+    """orca/hl/hrvo: behaviour parameters (horizon, safety_margin, tau, time_horizon; tuned on validation seeds)."""
     checkpoint: str | None = None
     """A training checkpoint (.pt); required for policy=checkpoint."""
     episodes: int = 100
@@ -68,18 +78,25 @@ PROTOCOLS = {
 
 def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
     flat = parse_overrides(args) if isinstance(args, list) else dict(args)
-    cfg = build(EvalConfig, flat)
+    cfg = build(EvalConfig, nest(flat))
     if cfg.episodes < 1:
         raise ConfigError(f"episodes must be >= 1, got {cfg.episodes}")
     if cfg.num_envs < 0 or (cfg.num_envs and cfg.episodes % cfg.num_envs):
         raise ConfigError(f"num_envs must be 0 or divide episodes={cfg.episodes}, got {cfg.num_envs}")
     if cfg.policy == "checkpoint":
         if not cfg.checkpoint:
-            raise ConfigError("policy=checkpoint needs checkpoint=PATH (or policy=hungarian|greedy|random)")
+            raise ConfigError("policy=checkpoint needs checkpoint=PATH (or policy=orca|hl|hrvo|hungarian|greedy|random)")
         if not Path(cfg.checkpoint).is_file():
             raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
     if cfg.plot_episodes < 0 or cfg.gif_episodes < 0:
         raise ConfigError("plot_episodes and gif_episodes must be >= 0")
+    if cfg.policy in BEHAVIORS:
+        from mrta.eval.navground import _navground
+
+        try:
+            _navground()
+        except MissingExtraError as e:
+            raise ConfigError(str(e)) from None
     if cfg.stage:
         stage_overrides(cfg)
     return cfg
@@ -129,7 +146,11 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
     overrides = merge(overrides, {"sim": {"compile": cfg.compile, "backend": backend or cfg.backend}})
     spec = load_scenario(cfg.scenario, **overrides)
     env = MultiRobotEnv(spec, num_envs=arenas(cfg))
-    if policy is None:
+    if cfg.policy in BEHAVIORS:
+        from mrta.eval.navground import NavgroundPolicy
+
+        policy = NavgroundPolicy(env, cfg.policy, info=cfg.info, quantize=cfg.quantize, params=cfg.navground)
+    elif policy is None:
         policy = make_baseline(cfg.policy, spec, seed=cfg.seed)
     else:
         have = ObservationShapes.from_spec(env.observation_spec)
@@ -151,9 +172,10 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-SUMMARY_KEYS = ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate",
-                "makespan_mean", "makespan_std", "allocation_optimality", "duplicate_goal_events", "path_efficiency",
-                "mean_episode_seconds", "inference_ms_per_action"]
+SUMMARY_KEYS = ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate",
+                "timeout_stalled_rate", "timeout_driving_rate", "goal_rate", "makespan_mean", "makespan_std", "makespan_ci95",
+                "allocation_optimality", "duplicate_goal_events", "path_efficiency", "linear_velocity_mean",
+                "reverse_fraction", "mean_episode_seconds", "inference_ms_per_action"]
 GAP_KEYS = ["success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate", "makespan_mean"]
 ROBOT_KEYS = ["robot", "control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
               "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
@@ -164,10 +186,14 @@ def markdown(report: dict[str, Any]) -> str:
     """The report as two markdown tables: the summary, and the paper's Table 2/3 per robot."""
     c = report["config"]
     where = f"scenario={c['scenario']}" + (f" stage={c['stage']} ({c['curriculum']})" if c["stage"] else "")
-    lines = [f"# Evaluation: policy={c['policy']} {where} protocol={c['protocol']} seed={c['seed']} "
+    how = f" info={c['info']} quantize={c['quantize']}" if c["policy"] in BEHAVIORS else ""
+    lines = [f"# Evaluation: policy={c['policy']}{how} {where} protocol={c['protocol']} seed={c['seed']} "
              f"backend={c['backend']}", ""]
     lines += ["| metric | value |", "| --- | ---: |"]
     lines += [f"| {k} | {_fmt(report[k])} |" for k in SUMMARY_KEYS]
+    lines += ["", "Collisions by what was hit (robots' first collisions; driving into it / struck standing or moving away):", ""]
+    lines += ["| hit | driving_into | struck |", "| --- | ---: | ---: |"]
+    lines += [f"| {k} | {v['driving_into']} | {v['struck']} |" for k, v in report["collisions_by_cause"].items()]
     lines += ["", "Per robot (the paper's Tables 2 and 3; velocities in m/s and rad/s, times in s):", ""]
     lines += ["| " + " | ".join(ROBOT_KEYS) + " |", "|" + " ---: |" * len(ROBOT_KEYS)]
     for row in report["per_robot"]:
@@ -183,7 +209,7 @@ def markdown(report: dict[str, Any]) -> str:
 
 def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     """Run the episodes and write the report and pictures into ``out_dir(cfg)``."""
-    from mrta.eval.metrics import summarize
+    from mrta.eval.metrics import episode_record, summarize
     from mrta.eval.pictures import plot_trajectories, write_gif
     from mrta.eval.runner import run_episodes
 
@@ -216,6 +242,9 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         report["gif_frames"] = len(result.frames)
         report["gif_episode_steps"] = [len(ep.commands) for ep in result.episodes if ep.arena == 0][: cfg.gif_episodes]
     (out / "report.md").write_text(markdown(report))
+    tmp = out / "episodes.jsonl.tmp"
+    tmp.write_text("".join(json.dumps(episode_record(ep)) + "\n" for ep in result.episodes))
+    tmp.replace(out / "episodes.jsonl")
     tmp = out / "report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2))
     tmp.replace(out / "report.json")

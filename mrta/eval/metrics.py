@@ -40,12 +40,20 @@ class EpisodeLog:
     """``[R]`` seconds until the robot claimed its goal, NaN if it did not."""
     collision_time: np.ndarray
     """``[R]`` seconds until the robot's first collision, NaN if none."""
+    collision_cause: np.ndarray | None = None
+    """``[R]`` what each robot's first collision touched, a code into ``CONTACT_CAUSES`` (0: none)."""
+    collision_struck: np.ndarray | None = None
+    """``[R]`` whether that robot was struck (standing or moving away) rather than driving into it."""
     occupied_events: int = 0
     """Times a robot arrived at a goal another robot already held (paper eq. 3's 0 case)."""
     tolerance: float = 0.25
     """Goal tolerance: a robot needs to cover only ``distance - tolerance``."""
     arena: int = 0
     """Which arena of the batch ran it."""
+    index: int = 0
+    """The episode's index in its evaluation (the same episode under every policy, same seed)."""
+    layout_seed: int | None = None
+    """The generator seed its layout was spawned from."""
     layout: dict | None = None
     """Obstacles and arena size at the start (numpy arrays), for pictures."""
 
@@ -95,6 +103,51 @@ def path_efficiency(ep: EpisodeLog) -> np.ndarray:
     return np.clip(np.maximum(need, 0.0) / np.maximum(driven, 1e-9), 0.0, 1.0)
 
 
+STALL_SECONDS = 10.0
+"""A timed-out episode is ``stalled`` when no robot still driving at the end covered
+``STALL_METRES`` in its last ``STALL_SECONDS``: the missing goals would never be claimed."""
+STALL_METRES = 0.25
+
+
+def timeout_kind(ep: EpisodeLog) -> str | None:
+    """``"stalled"`` or ``"still_driving"`` for a timed-out episode (see ``STALL_SECONDS``), else None."""
+    if not ep.timeout:
+        return None
+    steps = max(1, int(round(STALL_SECONDS / ep.control_period)))
+    driving = ep.acting[-1]
+    if not driving.any():
+        return "stalled"
+    recent = ep.positions[-steps - 1:, driving]
+    moved = np.linalg.norm(np.diff(recent, axis=0), axis=-1).sum(axis=0)
+    return "still_driving" if bool((moved >= STALL_METRES).any()) else "stalled"
+
+
+def collision_breakdown(episodes: list[EpisodeLog]) -> dict[str, dict[str, int]]:
+    """Robots' first collisions counted by what they touched (``CONTACT_CAUSES``) and whether the
+    robot drove into it (``driving_into``) or was hit standing or moving away (``struck``)."""
+    from mrta.envs.physics import CONTACT_CAUSES
+
+    out = {name: {"driving_into": 0, "struck": 0} for name in CONTACT_CAUSES[1:]}
+    for ep in episodes:
+        if ep.collision_cause is None:
+            continue
+        for code, struck in zip(ep.collision_cause, ep.collision_struck, strict=True):
+            if code > 0:
+                out[CONTACT_CAUSES[code]]["struck" if struck else "driving_into"] += 1
+    return out
+
+
+def driving_direction(episodes: list[EpisodeLog]) -> tuple[float | None, float | None]:
+    """Mean applied linear velocity over the robots' moving steps (m/s) and the fraction of
+    those steps driven backwards; a moving step: a driving robot with a linear or angular
+    command above 1e-3."""
+    v = [ep.commands[..., 0][ep.acting & (np.abs(ep.commands).max(-1) > 1e-3)] for ep in episodes]
+    v = np.concatenate(v) if v else np.zeros(0)
+    if v.size == 0:
+        return None, None
+    return float(v.mean()), float((v < -1e-3).mean())
+
+
 def _mean_std(x: np.ndarray) -> tuple[float | None, float | None]:
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
@@ -133,6 +186,35 @@ def per_robot(episodes: list[EpisodeLog], *, wall_seconds: float | None = None) 
     return out
 
 
+def episode_record(ep: EpisodeLog) -> dict:
+    """One line of ``episodes.jsonl``: what two policies' runs of the same episode are compared on."""
+    from mrta.envs.physics import CONTACT_CAUSES
+
+    finite = lambda x: [None if not np.isfinite(t) else float(t) for t in x]  # noqa: E731
+    causes = ep.collision_cause if ep.collision_cause is not None else np.zeros(len(ep.claimed_goal), dtype=int)
+    struck = ep.collision_struck if ep.collision_struck is not None else np.zeros(len(causes), dtype=bool)
+    span = makespan(ep)
+    return {
+        "index": ep.index,
+        "layout_seed": ep.layout_seed,
+        "arena": ep.arena,
+        "success": ep.success,
+        "collision": ep.collision,
+        "timeout": ep.timeout,
+        "timeout_kind": timeout_kind(ep),
+        "duration": ep.duration,
+        "makespan": None if np.isnan(span) else span,
+        "goals_claimed": int((ep.claimed_goal >= 0).sum()),
+        "goals": len(ep.goals),
+        "claimed_goal": [int(g) for g in ep.claimed_goal],
+        "arrival_time": finite(ep.arrival_time),
+        "collision_time": finite(ep.collision_time),
+        "collision_cause": [CONTACT_CAUSES[int(c)] if c > 0 else None for c in causes],
+        "collision_struck": [bool(s) if c > 0 else None for c, s in zip(causes, struck, strict=True)],
+        "duplicate_goal_events": ep.occupied_events,
+    }
+
+
 def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, seed: int = 0) -> dict:
     """The report's numbers for a list of episodes (``wall_seconds``: time the harness ran)."""
     if not episodes:
@@ -142,18 +224,26 @@ def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, 
     alloc = np.array([allocation_optimality(ep) for ep in episodes])
     eff = np.concatenate([path_efficiency(ep) for ep in episodes])
     lo, hi = bootstrap_ci(success, seed=seed)
+    kinds = [timeout_kind(ep) for ep in episodes]
+    v_mean, reverse = driving_direction(episodes)
     return {
         "episodes": len(episodes),
         "success_rate": float(success.mean()),
         "success_rate_ci95": [lo, hi],
         "collision_rate": float(np.mean([ep.collision for ep in episodes])),
         "timeout_rate": float(np.mean([ep.timeout for ep in episodes])),
+        "timeout_stalled_rate": float(np.mean([k == "stalled" for k in kinds])),
+        "timeout_driving_rate": float(np.mean([k == "still_driving" for k in kinds])),
+        "collisions_by_cause": collision_breakdown(episodes),
         "goal_rate": float(np.mean([(ep.claimed_goal >= 0).sum() / max(len(ep.goals), 1) for ep in episodes])),
         "makespan_mean": _mean_std(spans)[0],
         "makespan_std": _mean_std(spans)[1],
+        "makespan_ci95": list(bootstrap_ci(spans[np.isfinite(spans)], seed=seed)),
         "allocation_optimality": _mean_std(alloc)[0],
         "duplicate_goal_events": int(sum(ep.occupied_events for ep in episodes)),
         "path_efficiency": float(eff.mean()) if eff.size else None,
         "mean_episode_seconds": float(np.mean([ep.duration for ep in episodes])),
+        "linear_velocity_mean": v_mean,
+        "reverse_fraction": reverse,
         "per_robot": per_robot(episodes, wall_seconds=wall_seconds),
     }

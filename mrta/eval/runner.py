@@ -4,6 +4,14 @@ record each one as an ``EpisodeLog``.
 Every arena runs exactly ``episodes / arenas`` episodes and later ones are discarded, so arenas
 whose episodes end early (collisions) are not over-represented. Poses are read from
 ``env.snapshot()`` after every step, before the partial reset, so the final step is kept.
+
+Episode ``j`` (arena ``j % arenas``, that arena's ``j // arenas``-th episode) is spawned from
+its own seed ``episode_seed(seed, j)``, each arena reset on its own. Where every episode draws a
+new layout (``protocol=independent``), the episodes do not depend on which policy ran, when
+other arenas' episodes ended, or how many arenas ran together: two reports of the same ``seed``
+and ``episodes`` hold the same episodes under the same indices, for paired comparisons (exact
+where the scenario draws nothing while stepping: lidar noise 0 and ``moving_obstacles.motion:
+bounce``, as shipped).
 """
 
 from __future__ import annotations
@@ -20,6 +28,21 @@ from tqdm import tqdm
 
 from mrta.envs import MultiRobotEnv
 from mrta.eval.metrics import EpisodeLog
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """The generator seed that spawns episode ``index`` of an evaluation seeded with ``seed``."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1, np.uint32)[0])
+
+
+def _reset_arena(env: MultiRobotEnv, td: TensorDictBase, arena: int, seed: int) -> TensorDictBase:
+    """Start a new episode in ``arena`` alone, spawned from ``seed``."""
+    env.world.generator.manual_seed(seed)
+    mask = torch.zeros(env.batch_size[0], 1, dtype=torch.bool, device=env.device)
+    mask[arena] = True
+    td.set("_reset", mask)
+    return env.reset(td)
+
 
 LAYOUT_KEYS = ("arena_size", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
                "mov_pos", "mov_r", "mov_active")
@@ -61,8 +84,10 @@ def run_episodes(
         raise ValueError(f"episodes must be a positive multiple of the {B} arenas, got {episodes}")
     per_arena = episodes // B
     dt = env.spec.episode.control_period
-    env.set_seed(seed)
     td = env.reset()
+    env.set_seed(seed)  # forget the layouts just drawn (a paper-protocol layout is kept 5 episodes)
+    for i in range(B):
+        td = _reset_arena(env, td, i, episode_seed(seed, i))
     counts = np.zeros(B, dtype=np.int64)
     logs: list[EpisodeLog] = []
     frames: list[np.ndarray] = []
@@ -72,6 +97,7 @@ def run_episodes(
         R = int(snap["robot_active"][i].sum())
         return {"pos": [snap["robot_pos"][i, :R].copy()], "cmd": [], "acting": [], "R": R,
                 "arrival": np.full(R, np.nan), "collision": np.full(R, np.nan), "occupied": 0,
+                "cause": np.zeros(R, dtype=np.int64), "struck": np.zeros(R, dtype=bool),
                 "at_goal": np.zeros(R, dtype=bool), "goals": snap["goal_pos"][i][snap["goal_active"][i]].copy(),
                 "layout": {k: snap[k][i].copy() for k in LAYOUT_KEYS}}
 
@@ -100,6 +126,8 @@ def run_episodes(
             done = nxt["done"].view(-1).cpu().numpy()
             reached = nxt["agents", "reached_goal"].squeeze(-1).cpu().numpy()
             collided = nxt["agents", "collision"].squeeze(-1).cpu().numpy()
+            cause = nxt["agents", "collision_cause"].squeeze(-1).cpu().numpy()
+            struck = nxt["agents", "collision_struck"].squeeze(-1).cpu().numpy()
             at_claimed = nxt["agents", "at_claimed_goal"].squeeze(-1).cpu().numpy()
             t_now = snap["time"]
             for i in range(B):
@@ -113,6 +141,8 @@ def run_episodes(
                 b["arrival"][hit] = t_now[i]
                 crash = collided[i, :R] & np.isnan(b["collision"])
                 b["collision"][crash] = t_now[i]
+                b["cause"][crash] = cause[i, :R][crash]
+                b["struck"][crash] = struck[i, :R][crash]
                 b["occupied"] += int((at_claimed[i, :R] & ~b["at_goal"]).sum())
                 b["at_goal"] = at_claimed[i, :R].copy()
             for i in np.nonzero(done)[0]:
@@ -137,16 +167,22 @@ def run_episodes(
                     claimed_goal=claimed,
                     arrival_time=b["arrival"],
                     collision_time=b["collision"],
+                    collision_cause=b["cause"],
+                    collision_struck=b["struck"],
                     occupied_events=b["occupied"],
                     tolerance=float(snap["tolerance"][i]),
                     arena=int(i),
+                    index=int(counts[i]) * B + int(i),
+                    layout_seed=episode_seed(seed, int(counts[i]) * B + int(i)),
                     layout=b["layout"],
                 ))
                 counts[i] += 1
                 if bar is not None:
                     bar.update(1)
-            td = env.maybe_reset(step_mdp(out))
+            td = step_mdp(out)
             if done.any():
+                for i in np.nonzero(done)[0]:
+                    td = _reset_arena(env, td, int(i), episode_seed(seed, int(counts[i]) * B + int(i)))
                 snap = _np(env.snapshot())
                 for i in np.nonzero(done)[0]:
                     bufs[i] = fresh(i, snap)
@@ -156,6 +192,7 @@ def run_episodes(
     wall = time.perf_counter() - t_start
     if bar is not None:
         bar.close()
+    logs.sort(key=lambda ep: ep.index)
     return RunResult(logs, wall, inference, actions, frames, frame_ep)
 
 

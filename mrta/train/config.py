@@ -25,11 +25,12 @@ class EnvConfig:
     scenario: str = "full"
     """Scenario name under configs/scenarios/ or a YAML path."""
     overrides: dict[str, Any] = field(default_factory=lambda: {
+        "robots": {"max_reverse_speed": 0.0},
         "observation": {"lidar_bins": 90},
         "reward": {"terms": {"progress": {"weight": 1.0}, "obstacle": {"weight": 0.2, "clip_max": 0.0}, "time": {"weight": 0.1}}},
     })
     """Scenario overrides, e.g. {robots: {count: 1}} or env.overrides.robots.count=1. By default
-    the lidar is min-pooled to 90 bins (4x faster to train than 360) and the motion reward is
+    the linear action bins drive forward only (0 to 0.26 m/s; docs/paper-deviations.md), the lidar is min-pooled to 90 bins (4x faster to train than 360) and the motion reward is
     potential-based progress plus obstacle and time penalties: the paper's eq. 4-6 pay a
     positive reward every step, so hovering near a goal beats reaching it (the paper preset
     keeps them)."""
@@ -76,7 +77,7 @@ class PPOConfig:
     """Active agent-steps per gradient step."""
     lr: float = 1e-3
     """Adam learning rate."""
-    lr_decay: float = 1.0
+    lr_decay: float = 0.97
     """Multiply the learning rate by this every lr_decay_steps optimizer steps (continuously)."""
     lr_decay_steps: int = 1000
     """Optimizer steps per lr_decay factor."""
@@ -112,6 +113,23 @@ class CheckpointConfig:
     """Periodic checkpoints kept (the best by success rate is kept apart)."""
 
 
+VALIDATION_SEED = 1001
+"""Seeds the validation episodes (checkpoint choice, tuning, ablations); docs/results.md#seeds."""
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    every_frames: int = 0
+    """Run deterministic validation episodes every this many environment steps (0: never); when
+    on, best.pt is the checkpoint with the best validation success, not the best training window."""
+    episodes: int = 200
+    """Validation episodes per evaluation (the same episodes every time: a fixed seed)."""
+    seed: int = VALIDATION_SEED
+    """Seeds them; keep it apart from the seeds results are reported on."""
+    num_envs: int = 100
+    """Arenas run together (must divide episodes)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     exp_name: str = "run"
@@ -132,6 +150,9 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    eval: ValidationConfig = field(default_factory=ValidationConfig)
+    """Periodic validation on the target task (env.scenario and env.overrides, new goals every
+    episode), logged as eval/*."""
 
 
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -170,6 +191,11 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     k = cfg.checkpoint
     need(k.every_frames >= 1, "checkpoint.every_frames", f"must be >= 1, got {k.every_frames}")
     need(k.keep_last >= 1, "checkpoint.keep_last", f"must be >= 1, got {k.keep_last}")
+    v = cfg.eval
+    need(v.every_frames >= 0, "eval.every_frames", f"must be >= 0, got {v.every_frames}")
+    need(v.episodes >= 1, "eval.episodes", f"must be >= 1, got {v.episodes}")
+    need(v.num_envs >= 1 and v.episodes % v.num_envs == 0, "eval.num_envs",
+         f"must be >= 1 and divide eval.episodes={v.episodes}, got {v.num_envs}")
     need(cfg.device == "cpu" or cfg.device.startswith("cuda"), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
     from mrta.train.losses import loss_class
 

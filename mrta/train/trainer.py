@@ -28,9 +28,9 @@ from torchrl.objectives.value import GAE
 
 from mrta.collectors import EnvFactory, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
-from mrta.config import to_dict
+from mrta.config import merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
-from mrta.envs import load_scenario
+from mrta.envs import load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, load
@@ -53,6 +53,8 @@ class Counters:
     updates: int = 0
     """Optimizer steps."""
     best_success: float = -1.0
+    next_validation: int = 0
+    """Frames at which the next validation runs."""
 
 
 def episode_stats(data: TensorDictBase) -> dict[str, float]:
@@ -143,6 +145,7 @@ class Trainer:
             seed=cfg.seed + self.counters.iterations,
             threads_per_worker=cfg.collector.threads_per_worker,
         )
+        self._validation_env = None
         self.logger = MetricLogger(cfg, run_dir)
         if self.compute_dtype != torch.float32:
             self.logger.message(f"model.precision={cfg.model.precision}: encoder and trunk compute in {self.compute_dtype}")
@@ -282,8 +285,9 @@ class Trainer:
                 + (" (max_frames)" if promotion.forced else f", measure {promotion.measure:.3f}")
                 + f"; pushed in {metrics['curriculum/switch_seconds'] * 1e3:.0f} ms"
             )
-            self.recent.clear()  # best.pt is judged on the newest stage only
-            self.counters.best_success = -1.0
+            self.recent.clear()  # best.pt is judged on the newest stage only (validation: the target task)
+            if not self.cfg.eval.every_frames:
+                self.counters.best_success = -1.0
             current = outcomes.select(outcomes.stage_id < 0)
         metrics["curriculum/stage"] = sch.stage
         if sch.smoothed is not None:
@@ -291,6 +295,35 @@ class Trainer:
         metrics["curriculum/episodes_in_stage"] = sch.episodes_in_stage
         self.curriculum_state = sch.state_dict()
         return current
+
+    def validate(self) -> dict[str, float]:
+        """Deterministic episodes of the current policy on the validation seed, on the target
+        task (``env.scenario`` with ``env.overrides``, new goals every episode), through the
+        evaluation harness; ``eval/*`` metrics."""
+        from mrta.eval.metrics import summarize
+        from mrta.eval.runner import run_episodes
+
+        v = self.cfg.eval
+        if self._validation_env is None:
+            over = merge(dict(self.cfg.env.overrides), {"goals": {"resample": "every_episode"}})
+            over = merge(over, {"sim": {"compile": self.cfg.env.compile}})
+            self._validation_env = make_env(self.cfg.env.scenario, num_envs=v.num_envs, device=self.cfg.device, **over)
+        self.model.eval()
+        try:
+            result = run_episodes(self._validation_env, self.policy, episodes=v.episodes, seed=v.seed)
+        finally:
+            self.model.train()
+        s = summarize(result.episodes, seed=v.seed)
+        keys = ("success_rate", "collision_rate", "timeout_rate", "goal_rate", "makespan_mean", "linear_velocity_mean",
+                "reverse_fraction", "duplicate_goal_events")
+        out = {f"eval/{k}": float(s[k]) for k in keys if s[k] is not None}
+        out["eval/seconds"] = result.wall_seconds
+        self.logger.message(
+            f"validation at {self.counters.frames} frames: success {s['success_rate']:.3f} "
+            f"[{s['success_rate_ci95'][0]:.3f}, {s['success_rate_ci95'][1]:.3f}], collisions {s['collision_rate']:.3f} "
+            f"({v.episodes} episodes, seed {v.seed}, {result.wall_seconds:.0f} s)"
+        )
+        return out
 
     def _stop_on_signals(self) -> dict[str, Any]:
         """SIGTERM / SIGINT end the run after the current iteration, with a checkpoint (a second
@@ -338,15 +371,23 @@ class Trainer:
                 for cb in self.callbacks:
                     cb(self, data, metrics)
                 self.logger.log(metrics, self.counters.frames)
+                done = self.counters.frames >= cfg.collector.total_frames or self.stop_requested is not None
                 self.recent.extend(outcomes.success.float().tolist())
                 window_full = len(self.recent) == self.recent.maxlen
                 success = sum(self.recent) / len(self.recent) if window_full else None
                 if success is not None:
                     metrics["train/success_rate_window"] = success
+                if cfg.eval.every_frames:  # best.pt on validation episodes
+                    success = None
+                    if self.counters.frames >= self.counters.next_validation or done:
+                        v = cfg.eval.every_frames
+                        self.counters.next_validation = (self.counters.frames // v + 1) * v
+                        val = self.validate()
+                        self.logger.log(val, self.counters.frames)
+                        success = val["eval/success_rate"]
                 best = success is not None and success > self.counters.best_success
                 if best:
                     self.counters.best_success = success
-                done = self.counters.frames >= cfg.collector.total_frames or self.stop_requested is not None
                 periodic = self.counters.frames >= next_ckpt or done
                 if periodic:
                     next_ckpt = (self.counters.frames // every + 1) * every
@@ -358,6 +399,8 @@ class Trainer:
             for sig, old in saved_handlers.items():
                 signal.signal(sig, old)
             self.collector.shutdown()
+            if self._validation_env is not None:
+                self._validation_env.close()
             self.logger.close()
         return self.counters
 
