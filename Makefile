@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test test-all lint bench train clean
+.PHONY: install test test-all lint bench train reproduce clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,13 @@ bench: $(STAMP)
 
 train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
+
+# The shipped policy from scratch (pretrained/README.md): the curriculum for two hours of wall clock
+# (SIGTERM then writes last.pt), validation every 2 M frames on the validation seed choosing best.pt.
+reproduce: $(STAMP)
+	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=reproduce curriculum=default \
+		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
+		checkpoint.keep_last=40 eval.every_frames=2000000; test $$? -eq 0 -o $$? -eq 124
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -277,3 +277,30 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"]) == 2  # episode 3 only in a
     assert "different episodes" in capsys.readouterr().err
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
+
+
+def test_timeout_kinds_collision_breakdown_and_driving_direction():
+    from mrta.eval.metrics import collision_breakdown, driving_direction, timeout_kind
+
+    T = 200  # 20 s
+    x = np.linspace(0, 1, T + 1)
+    moving = np.stack([np.stack([x, np.zeros_like(x)], -1)], axis=1)  # [T+1, 1, 2]: 1 m in 20 s
+    still = np.zeros_like(moving)
+    still[:100] = moving[:100]  # then stands for the last 10 s
+    cmd = np.zeros((T, 1, 2))
+    cmd[:120, 0, 0] = 0.1
+    cmd[120:150, 0, 0] = -0.05  # 30 of 150 moving steps backwards
+    base = dict(success=False, collision=False, timeout=True, duration=20.0, control_period=0.1, commands=cmd,
+                acting=np.ones((T, 1), dtype=bool), goals=np.array([[4.0, 4.0]]), claimed_goal=np.array([-1]),
+                arrival_time=np.array([np.nan]), collision_time=np.array([np.nan]))
+    assert timeout_kind(EpisodeLog(positions=moving, **base)) == "still_driving"
+    assert timeout_kind(EpisodeLog(positions=still, **base)) == "stalled"
+    assert timeout_kind(EpisodeLog(positions=moving, **{**base, "timeout": False})) is None
+    v, reverse = driving_direction([EpisodeLog(positions=moving, **base)])
+    assert reverse == pytest.approx(30 / 150) and v == pytest.approx((120 * 0.1 - 30 * 0.05) / 150)
+    hit = EpisodeLog(positions=moving, collision_cause=np.array([2]), collision_struck=np.array([True]), **base)
+    rammed = EpisodeLog(positions=moving, collision_cause=np.array([3]), collision_struck=np.array([False]), **base)
+    out = collision_breakdown([hit, rammed, EpisodeLog(positions=moving, **base)])
+    assert out["moving_obstacle"] == {"driving_into": 0, "struck": 1}
+    assert out["static_obstacle"] == {"driving_into": 1, "struck": 0}
+    assert out["robot"] == out["wall"] == {"driving_into": 0, "struck": 0}

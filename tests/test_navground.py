@@ -105,3 +105,17 @@ def test_navground_missing_names_the_extra(tmp_path, monkeypatch, capsys):
     assert eval_main(["policy=orca", f"out={tmp_path / 'x'}"]) == 2
     assert "mrta[baselines]" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["policy=hl", "navground.bogus=1"], "unknown key navground.'bogus'"),
+        (["policy=hl", "navground.horizon=far"], "navground.horizon must be a number"),
+        (["policy=hungarian", "navground.horizon=1"], "navground.* applies to policy=orca|hl|hrvo"),
+    ],
+)
+def test_bad_navground_arguments_exit_2(tmp_path, capsys, args, match):
+    assert eval_main([*args, f"out={tmp_path / 'x'}"]) == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

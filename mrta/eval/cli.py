@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from mrta.config import ConfigError, build, cli_args, merge, nest, to_dict
-from mrta.eval.navground import BEHAVIORS, MissingExtraError, NavgroundParams
+from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.train.config import parse_overrides
 
 
@@ -33,8 +33,10 @@ class EvalConfig:
     """orca/hl/hrvo: what the behaviour knows; privileged: true poses and velocities of everything."""
     quantize: bool = True
     """orca/hl/hrvo: send commands through the nearest of the 17 x 17 action bins (false: the twist itself)."""
-    navground: NavgroundParams = field(default_factory=NavgroundParams)
-    """orca/hl/hrvo: behaviour parameters (horizon, safety_margin, tau, time_horizon; tuned on validation seeds)."""
+    navground: dict[str, Any] = field(default_factory=dict)
+    """orca/hl/hrvo: behaviour parameters (mrta.eval.navground.NavgroundParams: horizon, safety_margin,
+    tau, time_horizon, aperture, effective_center) on top of the values tuned for that behaviour
+    on validation episodes (TUNED)."""
     checkpoint: str | None = None
     """A training checkpoint (.pt); required for policy=checkpoint."""
     episodes: int = 100
@@ -90,6 +92,9 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
             raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
     if cfg.plot_episodes < 0 or cfg.gif_episodes < 0:
         raise ConfigError("plot_episodes and gif_episodes must be >= 0")
+    if cfg.navground and cfg.policy not in BEHAVIORS:
+        raise ConfigError(f"navground.* applies to policy=orca|hl|hrvo, not policy={cfg.policy}")
+    navground_params(cfg)
     if cfg.policy in BEHAVIORS:
         from mrta.eval.navground import _navground
 
@@ -100,6 +105,12 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
     if cfg.stage:
         stage_overrides(cfg)
     return cfg
+
+
+def navground_params(cfg: EvalConfig) -> NavgroundParams:
+    """The tuned parameters of ``cfg.policy``'s behaviour with ``cfg.navground`` on top."""
+    base = to_dict(TUNED.get(cfg.policy, NavgroundParams()))
+    return build(NavgroundParams, {**base, **cfg.navground}, "navground.")
 
 
 def stage_overrides(cfg: EvalConfig) -> dict[str, Any]:
@@ -149,7 +160,7 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
     if cfg.policy in BEHAVIORS:
         from mrta.eval.navground import NavgroundPolicy
 
-        policy = NavgroundPolicy(env, cfg.policy, info=cfg.info, quantize=cfg.quantize, params=cfg.navground)
+        policy = NavgroundPolicy(env, cfg.policy, info=cfg.info, quantize=cfg.quantize, params=navground_params(cfg))
     elif policy is None:
         policy = make_baseline(cfg.policy, spec, seed=cfg.seed)
     else:
@@ -220,6 +231,8 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
                           record_episodes=cfg.gif_episodes, progress=cfg.progress_bar)
     report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
+    if cfg.policy in BEHAVIORS:
+        report["navground_params"] = to_dict(navground_params(cfg))
     report["inference_ms_per_action"] = result.inference_ms_per_action
     report["wall_seconds"] = result.wall_seconds
     if cfg.sim_to_sim:

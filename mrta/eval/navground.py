@@ -74,9 +74,25 @@ class NavgroundParams:
     safety_margin: float = 0.05
     """m: extra clearance kept around the robot's radius."""
     tau: float = 0.125
-    """s: relaxation time towards the desired velocity (HL, and the heading controller)."""
+    """s: HL's relaxation time towards the desired velocity."""
+    rotation_tau: float = 0.5
+    """s: relaxation time of the turn towards the desired heading (every behaviour)."""
     time_horizon: float = 2.0
-    """s: ORCA's (and HRVO's neighbour) time horizon."""
+    """s: ORCA's time horizon."""
+    aperture: float = 3.141592653589793
+    """rad, HL: half-width of the fan of headings it evaluates around the robot's own (pi: all).
+    A narrower fan keeps the chosen direction near the heading a differential drive can follow."""
+    effective_center: bool = False
+    """ORCA: plan for a point ahead of the wheel axis (navground's holonomic approximation of a
+    differential drive) instead of the robot's centre."""
+
+
+TUNED: dict[str, NavgroundParams] = {
+    "orca": NavgroundParams(),
+    "hl": NavgroundParams(),
+    "hrvo": NavgroundParams(),
+}
+"""Each behaviour's parameters chosen on validation episodes (seed 1001; docs/results.md)."""
 
 
 class NavgroundPolicy:
@@ -117,10 +133,15 @@ class NavgroundPolicy:
         b.horizon = p.horizon
         b.safety_margin = p.safety_margin
         b.optimal_speed = v_max
+        b.rotation_tau = p.rotation_tau
         if b.has("tau"):
             b.set("tau", p.tau)
         if b.has("time_horizon"):
             b.set("time_horizon", p.time_horizon)
+        if b.has("aperture"):
+            b.set("aperture", p.aperture)
+        if b.has("effective_center"):
+            b.set("effective_center", p.effective_center)
         return b
 
     def _static_obstacles(self, snap: dict[str, np.ndarray], i: int) -> tuple[list, list, list]:
