@@ -40,6 +40,8 @@ BEHAVIORS = {"orca": "ORCA", "hl": "HL", "hrvo": "HRVO"}
 """Baseline name -> navground behaviour type."""
 NEIGHBOURS_ONLY = {"hrvo"}
 """Behaviours that ignore ``static_obstacles`` and ``line_obstacles``."""
+CORNER_RADIUS = 0.01
+"""m: a small disc on each rectangle corner (HL's line-segment distance misses the corners)."""
 WHEEL_AXIS = 0.287
 """m, TurtleBot3 Waffle Pi."""
 
@@ -88,9 +90,9 @@ class NavgroundParams:
 
 
 TUNED: dict[str, NavgroundParams] = {
-    "orca": NavgroundParams(),
-    "hl": NavgroundParams(),
-    "hrvo": NavgroundParams(),
+    "orca": NavgroundParams(safety_margin=0.02),
+    "hl": NavgroundParams(safety_margin=0.02, horizon=3.0),
+    "hrvo": NavgroundParams(safety_margin=0.05),
 }
 """Each behaviour's parameters chosen on validation episodes (seed 1001; docs/results.md)."""
 
@@ -165,6 +167,7 @@ class NavgroundPolicy:
             rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
             corners = [c + rot @ np.array(q) for q in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))]
             lines += [core.LineSegment(corners[j], corners[(j + 1) % 4]) for j in range(4)]
+            discs += [core.Disc(q, CORNER_RADIUS) for q in corners]  # segments alone leave the corners open to HL
         L = float(snap["arena_size"][i])
         walls = [(0, 0), (L, 0), (L, L), (0, L)]
         lines += [core.LineSegment(np.array(walls[j], float), np.array(walls[(j + 1) % 4], float)) for j in range(4)]
