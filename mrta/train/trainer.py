@@ -30,7 +30,7 @@ from mrta.collectors import EnvFactory, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
 from mrta.config import merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
-from mrta.envs import load_scenario, make_env
+from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, load
@@ -70,6 +70,9 @@ def episode_stats(data: TensorDictBase) -> dict[str, float]:
         out["success_rate"] = float(nxt["success"].squeeze(-1)[done].float().mean())
         out["collision_rate"] = float(collided[done].float().mean())
         out["timeout_rate"] = float(nxt["truncated"].squeeze(-1)[done].float().mean())
+        cause = nxt["agents", "collision_cause"].squeeze(-1)[done]  # [n, R] what each robot hit at the end
+        for code, name in enumerate(CONTACT_CAUSES[1:], start=1):
+            out[f"collision/{name}"] = float((cause == code).any(-1).float().mean())
         ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
         used = active_slot[done]
         out["episode_reward"] = float(ep_reward[used].mean()) if used.any() else 0.0
