@@ -450,10 +450,7 @@ class World:
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
         moving, collided = self._integrate(v, w, acting)
-        cause, struck = physics.contact_causes(
-            self.robot_pos, self.robot_yaw, v, collided, self.robot_active, self.spec.robots.radius,
-            self.mov_pos, self.mov_r, self.mov_active, *self._shapes(),
-        )
+        cause, struck = self._contact_causes(v, collided)
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
 
@@ -481,6 +478,19 @@ class World:
         truncated = (self.time >= self.t_max - 1e-6) & ~terminated
         self.last_success = success
         return StepEvents(acting, collided, cause, struck, claimed, occupied, success, terminated, truncated)
+
+    def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:
+        """``physics.contact_causes`` of the arenas where some robot collided (a few per step;
+        every arena would cost a seventh of a step at 512 arenas)."""
+        cause = torch.zeros_like(collided, dtype=torch.long)
+        struck = torch.zeros_like(collided)
+        rows = collided.any(-1).nonzero().squeeze(-1)
+        if rows.numel():
+            cause[rows], struck[rows] = physics.contact_causes(
+                self.robot_pos[rows], self.robot_yaw[rows], v[rows], collided[rows], self.robot_active[rows],
+                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], *self._shapes(rows),
+            )
+        return cause, struck
 
     def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
         """Move robots and moving obstacles through one control period in ``spec.substeps``
