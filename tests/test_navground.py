@@ -35,6 +35,29 @@ def test_one_robot_reaches_its_goal(name):
     assert nxt["success"].item() and not nxt["agents", "collision"].any()
 
 
+@pytest.mark.parametrize("scene", [{"box": (2.5, 2.5, 0.25, 0.25, 0.3)}, {"moving": (2.5, 4.0, 0.2, 0.0, -0.2)}])
+def test_lidar_information_drives_around_what_the_scan_sees(scene):
+    env = empty_env()
+    place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.0, 2.5)], **scene)
+    nxt = drive(env, NavgroundPolicy(env, "hl", info="lidar"), 300)
+    assert nxt["success"].item() and not nxt["agents", "collision"].any()
+
+
+def test_scan_perception_tracks_a_moving_cylinder():
+    from mrta.eval.navground import ScanPerception
+
+    env = empty_env()
+    seen = ScanPerception(np.arange(360) * (2 * math.pi / 360), 3.5, 0.1)
+    for k in range(4):  # a cylinder 1.5 m ahead moving +y at 0.2 m/s; the robot stands
+        place(env, robots=[(1.0, 2.5, 0.0)], goals=[(4.0, 4.5)], moving=(2.5, 2.0 + 0.02 * k, 0.2, 0.0, 0.2))
+        scan = env.world.lidar()[0, 0].numpy()
+        points, movers = seen(scan, np.array([1.0, 2.5]), 0.0)
+    assert len(movers) == 1
+    centre, radius, vel = movers[0]
+    assert np.allclose(vel, [0.0, 0.2], atol=0.06) and abs(centre[0] - 2.5) < 0.15
+    assert len(points) > 0  # the walls
+
+
 @pytest.mark.parametrize("name", ["orca", "hl"])
 def test_two_robots_crossing_both_arrive_without_collision(name):
     env = empty_env(robots={"count": 2}, goals={"count": 2})

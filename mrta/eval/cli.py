@@ -29,8 +29,9 @@ from mrta.train.config import parse_overrides
 class EvalConfig:
     policy: Literal["checkpoint", "orca", "hl", "hrvo", "hungarian", "greedy", "random"] = "checkpoint"
     """The learned policy of `checkpoint`, or a baseline (mrta.eval.navground, mrta.eval.baselines)."""
-    info: Literal["privileged"] = "privileged"
-    """orca/hl/hrvo: what the behaviour knows; privileged: true poses and velocities of everything."""
+    info: Literal["privileged", "lidar"] = "privileged"
+    """orca/hl/hrvo: what the behaviour knows; privileged: true poses and velocities of everything;
+    lidar: the robot's own scan and pose (obstacles clustered and tracked; mrta.eval.navground)."""
     quantize: bool = True
     """orca/hl/hrvo: send commands through the nearest of the 17 x 17 action bins (false: the twist itself)."""
     navground: dict[str, Any] = field(default_factory=dict)

@@ -16,6 +16,10 @@ Information (``info``):
   the walls as line segments: the best a classical stack can do with perfect perception.
   navground's HRVO avoids neighbours only, so for ``hrvo`` the cylinders and rectangles (by
   their circumscribed discs) are given as standing neighbours too; it has no notion of walls.
+* ``lidar``: what the robot itself has, its newest scan (the observation's lidar, noise
+  included) and its own pose (odometry): ``ScanPerception`` splits the scan into clusters,
+  tracks the small ones from step to step, and gives those that move as neighbours with their
+  estimated velocity, every third scan point of the rest as a static point.
 
 Commands go through the same 17 x 17 action bins as the learned policy (the nearest bin of each
 head) unless ``quantize=False``, which sends the twist itself (``TWIST_KEY``) to measure what
@@ -97,6 +101,65 @@ TUNED: dict[str, NavgroundParams] = {
 """Each behaviour's parameters chosen on validation episodes (seed 1001; docs/results.md)."""
 
 
+class ScanPerception:
+    """Obstacles one robot estimates from its own scan and pose, step after step.
+
+    A cluster is a run of neighbouring beams that hit something within ``break_m`` of each
+    other. Clusters at most ``small_m`` across (cylinders and robots seen from one side) are
+    matched to the nearest one of the previous step within ``match_m``; their velocity is the
+    centroid's displacement per step, averaged with the previous estimate. A small cluster
+    moving faster than ``moving_mps`` becomes a neighbour (centre: the centroid pushed back by
+    a quarter of its width, radius: half its width); every ``stride``-th point of every other
+    cluster is a static point.
+    """
+
+    def __init__(self, beam_angles: np.ndarray, range_max: float, dt: float, *, break_m: float = 0.12,
+                 small_m: float = 0.5, match_m: float = 0.12, moving_mps: float = 0.08, stride: int = 3) -> None:
+        self.cos, self.sin = np.cos(beam_angles), np.sin(beam_angles)
+        self.range_max, self.dt = range_max, dt
+        self.break_m, self.small_m, self.match_m, self.moving_mps, self.stride = break_m, small_m, match_m, moving_mps, stride
+        self.reset()
+
+    def reset(self) -> None:
+        self.prev = np.zeros((0, 2))
+        self.prev_vel = np.zeros((0, 2))
+
+    def __call__(self, ranges: np.ndarray, pos: np.ndarray, yaw: float) -> tuple[np.ndarray, list[tuple]]:
+        """Static points ``[n, 2]`` and moving ``(centre, radius, velocity)`` in world coordinates."""
+        hit = ranges < self.range_max - 1e-3
+        c, s = math.cos(yaw), math.sin(yaw)
+        bx, by = self.cos * c - self.sin * s, self.sin * c + self.cos * s
+        pts = pos + ranges[:, None] * np.stack((bx, by), -1)
+        gap = np.linalg.norm(np.diff(pts, axis=0), axis=-1) > self.break_m
+        starts = np.concatenate(([True], gap | ~hit[1:] | ~hit[:-1]))
+        label = np.cumsum(starts)
+        static, movers, centres, vels = [], [], [], []
+        for lab in np.unique(label[hit]):
+            idx = np.nonzero((label == lab) & hit)[0]
+            p = pts[idx]
+            width = float(np.linalg.norm(p[-1] - p[0]))
+            if width > self.small_m or len(idx) < 2:
+                static.append(p[:: self.stride])
+                continue
+            out = p.mean(0) - pos
+            centre = p.mean(0) + out / max(np.linalg.norm(out), 1e-6) * width / 4
+            vel = np.zeros(2)
+            if len(self.prev):
+                d = np.linalg.norm(self.prev - centre, axis=-1)
+                j = int(d.argmin())
+                if d[j] < self.match_m:
+                    vel = 0.5 * (centre - self.prev[j]) / self.dt + 0.5 * self.prev_vel[j]
+            centres.append(centre)
+            vels.append(vel)
+            if np.linalg.norm(vel) > self.moving_mps:
+                movers.append((centre, max(width / 2, 0.1), vel))
+            else:
+                static.append(p[:: self.stride])
+        self.prev = np.array(centres).reshape(-1, 2)
+        self.prev_vel = np.array(vels).reshape(-1, 2)
+        return (np.concatenate(static) if static else np.zeros((0, 2))), movers
+
+
 class NavgroundPolicy:
     """Hungarian assignment + one navground behaviour per robot, as a ``td -> td`` callable.
 
@@ -105,14 +168,14 @@ class NavgroundPolicy:
     """
 
     def __init__(self, env: MultiRobotEnv, name: Literal["orca", "hl", "hrvo"], *,
-                 info: Literal["privileged"] = "privileged", quantize: bool = True,
+                 info: Literal["privileged", "lidar"] = "privileged", quantize: bool = True,
                  params: NavgroundParams | None = None) -> None:
         if name not in BEHAVIORS:
             raise ValueError(f"unknown navground baseline {name!r}: {sorted(BEHAVIORS)}")
-        if info != "privileged":
-            raise ValueError(f"info={info!r}: only 'privileged' is implemented")
+        if info not in ("privileged", "lidar"):
+            raise ValueError(f"info={info!r}: privileged or lidar")
         core = _navground()
-        self.core, self.env, self.name, self.quantize = core, env, name, quantize
+        self.core, self.env, self.name, self.quantize, self.info = core, env, name, quantize, info
         self.params = params or NavgroundParams()
         spec = env.spec
         self.radius, self.dt = spec.robots.radius, spec.episode.control_period
@@ -123,6 +186,11 @@ class NavgroundPolicy:
         lin, ang = bin_speeds(spec, bins, bins)
         self.lin_speeds, self.ang_speeds = lin.numpy(), ang.numpy()
         self._static: list[tuple[np.ndarray, list, list, list] | None] = [None] * B
+        if info == "lidar":
+            if spec.lidar_bins != spec.lidar.beams:
+                raise ValueError(f"info=lidar needs every beam (observation.lidar_bins null), got {spec.lidar_bins} bins")
+            angles = np.arange(spec.lidar.beams) * (2 * math.pi / spec.lidar.beams)
+            self.perception = [[ScanPerception(angles, spec.lidar.range_max, self.dt) for _ in range(R)] for _ in range(B)]
 
     def _make(self, kind: str, v_max: float, w_max: float):
         core, p = self.core, self.params
@@ -176,16 +244,59 @@ class NavgroundPolicy:
 
     @torch.no_grad()
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
-        core = self.core
         snap = {k: v.cpu().numpy() for k, v in self.env.snapshot().items()}
         target = assign_goals(td, "hungarian").numpy()
         driving = td["agents", "active"].squeeze(-1).cpu().numpy()
-        B, R = target.shape
-        twist = np.zeros((B, R, 2), dtype=np.float32)
+        twist = np.zeros((*target.shape, 2), dtype=np.float32)
+        if self.info == "lidar":
+            self._from_scans(td, snap, target, driving, twist)
+        else:
+            self._privileged(snap, target, driving, twist)
+        lin, ang = nearest_bins(twist, self.lin_speeds, self.ang_speeds)
+        td["agents", "action", "linear"] = torch.from_numpy(lin)
+        td["agents", "action", "angular"] = torch.from_numpy(ang)
+        if not self.quantize:
+            td[TWIST_KEY] = torch.from_numpy(twist)
+        return td
+
+    def _drive(self, i: int, r: int, snap: dict, goal: np.ndarray, neighbors: list, discs: list, lines: list) -> tuple:
+        """One behaviour's twist (forward m/s, rad/s) for robot ``r`` of arena ``i``."""
+        core = self.core
+        b = self.behaviors[i][r]
+        yaw, cmd = float(snap["robot_yaw"][i, r]), snap["robot_cmd"][i, r]
+        b.position, b.orientation = snap["robot_pos"][i, r], yaw
+        b.velocity, b.angular_speed = np.array([math.cos(yaw), math.sin(yaw)]) * cmd[0], float(cmd[1])
+        b.target = core.Target.Point(goal, tolerance=0.5 * float(snap["tolerance"][i]))
+        state = b.environment_state
+        state.neighbors, state.static_obstacles, state.line_obstacles = neighbors, discs, lines
+        out = b.compute_cmd(self.dt)
+        if out.frame != core.Frame.relative:
+            out = b.to_frame(out, core.Frame.relative)
+        return out.velocity[0], out.angular_speed
+
+    def _from_scans(self, td: TensorDictBase, snap: dict, target: np.ndarray, driving: np.ndarray, twist: np.ndarray) -> None:
+        core = self.core
+        scans = td["agents", "observation", "lidar"][:, :, 0, 0].cpu().numpy()  # [B, R, beams] newest ranges
+        fresh = snap["time"] < 0.5 * self.dt  # a new episode: forget the tracks
+        for i in range(target.shape[0]):
+            for r in np.nonzero(driving[i] & (target[i] >= 0))[0]:
+                seen = self.perception[i][r]
+                if fresh[i]:
+                    seen.reset()
+                points, movers = seen(scans[i, r], snap["robot_pos"][i, r], float(snap["robot_yaw"][i, r]))
+                neighbors = [core.Neighbor(c, rad, v) for c, rad, v in movers]
+                if self.name in NEIGHBOURS_ONLY:
+                    neighbors += [core.Neighbor(q, CORNER_RADIUS) for q in points]
+                    discs = []
+                else:
+                    discs = [core.Disc(q, CORNER_RADIUS) for q in points]
+                twist[i, r] = self._drive(i, r, snap, snap["goal_pos"][i, target[i, r]], neighbors, discs, [])
+
+    def _privileged(self, snap: dict, target: np.ndarray, driving: np.ndarray, twist: np.ndarray) -> None:
+        core = self.core
         pos, yaw, cmd = snap["robot_pos"], snap["robot_yaw"], snap["robot_cmd"]
-        heading = np.stack((np.cos(yaw), np.sin(yaw)), -1)
-        vel = heading * cmd[..., :1]  # [B, R, 2] world-frame velocity of the last step
-        for i in range(B):
+        vel = np.stack((np.cos(yaw), np.sin(yaw)), -1) * cmd[..., :1]  # [B, R, 2] world-frame velocity
+        for i in range(target.shape[0]):
             todo = np.nonzero(driving[i] & (target[i] >= 0))[0]
             if todo.size == 0:
                 continue
@@ -195,23 +306,6 @@ class NavgroundPolicy:
             movers = [core.Neighbor(snap["mov_pos"][i, k], float(snap["mov_r"][i, k]), snap["mov_vel"][i, k])
                       for k in np.nonzero(snap["mov_active"][i])[0]]
             robots = {int(r): core.Neighbor(pos[i, r], self.radius, vel[i, r], int(r) + 1) for r in present}
-            tol = float(snap["tolerance"][i])
             for r in todo:
-                b = self.behaviors[i][r]
-                b.position, b.orientation = pos[i, r], float(yaw[i, r])
-                b.velocity, b.angular_speed = vel[i, r], float(cmd[i, r, 1])
-                b.target = core.Target.Point(snap["goal_pos"][i, target[i, r]], tolerance=0.5 * tol)
-                state = b.environment_state
-                state.neighbors = [n for k, n in robots.items() if k != r] + movers + extra
-                state.static_obstacles = discs
-                state.line_obstacles = lines
-                out = b.compute_cmd(self.dt)
-                if out.frame != core.Frame.relative:
-                    out = b.to_frame(out, core.Frame.relative)
-                twist[i, r] = (out.velocity[0], out.angular_speed)
-        lin, ang = nearest_bins(twist, self.lin_speeds, self.ang_speeds)
-        td["agents", "action", "linear"] = torch.from_numpy(lin)
-        td["agents", "action", "angular"] = torch.from_numpy(ang)
-        if not self.quantize:
-            td[TWIST_KEY] = torch.from_numpy(twist)
-        return td
+                neighbors = [n for k, n in robots.items() if k != r] + movers + extra
+                twist[i, r] = self._drive(i, r, snap, snap["goal_pos"][i, target[i, r]], neighbors, discs, lines)
