@@ -245,16 +245,32 @@ def test_plot_script_draws_the_training_curves(checkpoint, tmp_path):
 
 
 def test_shipped_checkpoint_runs_on_the_full_task(tmp_path):
-    """checkpoints/curriculum_full_task.pt (docs/results.md) loads with weights_only and evaluates."""
+    """pretrained/mrta_full_task.pt (the model card) loads with weights_only and evaluates."""
     from pathlib import Path
 
-    ckpt = Path(__file__).parents[1] / "checkpoints" / "curriculum_full_task.pt"
+    ckpt = Path(__file__).parents[1] / "pretrained" / "mrta_full_task.pt"
     out = tmp_path / "shipped"
     args = [f"checkpoint={ckpt}", "episodes=2", "num_envs=2", "compile=false", "plot_episodes=0", "gif_episodes=0",
             f"out={out}", "progress_bar=false"]
     assert eval_main(args) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["episodes"] == 2 and 0.0 <= report["goal_rate"] <= 1.0
+    assert report["reverse_fraction"] in (0.0, None)  # forward-only bins
+
+
+def test_shipped_onnx_actor_answers_with_two_bins():
+    from pathlib import Path
+
+    import onnxruntime as ort
+
+    path = Path(__file__).parents[1] / "pretrained" / "mrta_full_task_actor.onnx"
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feeds = {}
+    for inp in sess.get_inputs():
+        dtype = np.bool_ if "mask" in inp.name else np.float32
+        feeds[inp.name] = np.ones([d if isinstance(d, int) else 1 for d in inp.shape], dtype=dtype)
+    lin, ang = sess.run(None, feeds)
+    assert 0 <= int(lin.ravel()[0]) < 17 and 0 <= int(ang.ravel()[0]) < 17
 
 
 def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_path, capsys):
