@@ -23,8 +23,9 @@ Information (``info``):
 
 Commands go through the same 17 x 17 action bins as the learned policy (the nearest bin of each
 head) unless ``quantize=False``, which sends the twist itself (``TWIST_KEY``) to measure what
-the bins cost. Parameters (``NavgroundParams``) were tuned on validation episodes
-(docs/results.md); the chosen values are the defaults here and in ``EvalConfig``.
+the bins cost. Each behaviour's parameters (``NavgroundParams``) were tuned on validation
+episodes (docs/results.md); the chosen values are ``TUNED``, which ``scripts/eval.py`` uses
+with any ``navground.*`` override on top.
 """
 
 from __future__ import annotations
