@@ -222,3 +222,24 @@ def test_every_key_of_the_shipped_curricula_is_commented():
         for n, line in enumerate(path.read_text().splitlines(), 1):
             if line.strip() and not line.strip().startswith("#") and not line.rstrip().endswith(":"):
                 assert "#" in line, f"{path.name}:{n}"
+
+
+def test_slot_overrides_give_the_environment_the_obstacle_slots_its_stages_need():
+    from mrta.curriculum import slot_overrides
+
+    assert slot_overrides(load_curriculum("default"), load_scenario("full")) == {}
+    # single has no obstacle slots; the default stages use up to 6 + 6 static obstacles (its
+    # last stage adds no moving obstacle to single, which has none)
+    single = load_scenario("single")
+    assert slot_overrides(load_curriculum("default"), single) == {"static_obstacles": {"circle_slots": 6, "box_slots": 6}}
+    movers = {"stages": [{"name": "a", "scenario": {"moving_obstacles": {"count": 1}},
+                          "completion_criteria": {"measure": "success_rate", "threshold": 0.5}}, {"name": "b"}]}
+    need = slot_overrides(load_curriculum(movers), single)
+    assert need == {"moving_obstacles": {"slots": 1}}
+    load_curriculum(movers, load_scenario("single", **need))  # now spawns
+
+
+def test_smoke_preset_runs_the_default_curriculum(tmp_path):
+    """The smoke preset's scenario has no obstacle slots; the curriculum's stages size them."""
+    assert main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=cur", "curriculum=default"]) == 0
+    assert load(tmp_path / "cur" / "checkpoints" / "last.pt")["curriculum"]["stage"] == 0

@@ -147,6 +147,35 @@ def _check(curriculum: Curriculum) -> None:
         need(0.0 <= c.smoothing < 1.0, key + "smoothing", f"must be in [0, 1), got {c.smoothing}")
 
 
+def slot_overrides(curriculum: Curriculum, base: Any) -> dict[str, dict[str, int]]:
+    """Scenario overrides that give ``base`` (a ``ScenarioSpec``) the obstacle slots every stage
+    of ``curriculum`` needs: the largest cylinder, rectangle and moving-obstacle counts of any
+    stage, where they exceed the base's own slots; ``{}`` when it already has them.
+
+    Robot and goal slots are left alone: they fix the observation, so a stage with more robots
+    than ``robots.slots`` stays an error naming that key.
+    """
+    from mrta.envs.scenario import load_scenario
+
+    need = {"circle_slots": base.circle_slots, "box_slots": base.box_slots, "moving": base.moving_slots}
+    for i, st in enumerate(curriculum.stages):
+        try:
+            spec = load_scenario(base, **st.scenario)
+        except ConfigError as e:
+            raise ConfigError(f"curriculum stage {i} ({st.name}): scenario: {e}") from None
+        need["circle_slots"] = max(need["circle_slots"], spec.static_obstacles.circles)
+        need["box_slots"] = max(need["box_slots"], spec.static_obstacles.boxes)
+        need["moving"] = max(need["moving"], spec.moving_obstacles.count)
+    out: dict[str, dict[str, int]] = {}
+    if need["circle_slots"] > base.circle_slots:
+        out.setdefault("static_obstacles", {})["circle_slots"] = need["circle_slots"]
+    if need["box_slots"] > base.box_slots:
+        out.setdefault("static_obstacles", {})["box_slots"] = need["box_slots"]
+    if need["moving"] > base.moving_slots:
+        out["moving_obstacles"] = {"slots": need["moving"]}
+    return out
+
+
 def _check_against(curriculum: Curriculum, base: Any) -> None:
     """Apply every stage to a small environment of scenario ``base`` and spawn it."""
     import torch

@@ -201,14 +201,26 @@ def validate(cfg: TrainConfig) -> TrainConfig:
 
     loss_class(p.loss)
     try:
-        spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+        load_scenario(cfg.env.scenario, **cfg.env.overrides)
     except ConfigError as e:
         raise ConfigError(f"env: {e}") from None
     if cfg.curriculum != "none":
         from mrta.curriculum import load_curriculum
 
-        load_curriculum(cfg.curriculum, spec)
+        load_curriculum(cfg.curriculum, load_scenario(cfg.env.scenario, **env_overrides(cfg)))
     return cfg
+
+
+def env_overrides(cfg: TrainConfig) -> dict[str, Any]:
+    """The training environment's scenario overrides: ``env.overrides`` plus, with a curriculum,
+    the obstacle slots its stages need (``slot_overrides``), so any preset runs any curriculum."""
+    if cfg.curriculum == "none":
+        return dict(cfg.env.overrides)
+    from mrta.curriculum import load_curriculum, slot_overrides
+    from mrta.envs import load_scenario
+
+    base = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+    return merge(dict(cfg.env.overrides), slot_overrides(load_curriculum(cfg.curriculum), base))
 
 
 def parse_overrides(args: list[str]) -> dict[str, Any]:

@@ -34,7 +34,7 @@ from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, load
-from mrta.train.config import TrainConfig, config_to_yaml
+from mrta.train.config import TrainConfig, config_to_yaml, env_overrides
 from mrta.train.logging import MetricLogger
 from mrta.train.losses import AGENT_KEYS, make_loss
 
@@ -107,7 +107,8 @@ class Trainer:
         self.callbacks = list(callbacks)
         self.device = torch.device(cfg.device)
         self._seed(cfg.seed)
-        probe = EnvFactory(cfg.env.scenario, cfg.env.overrides, 1, cfg.device, False)()
+        self.env_overrides = env_overrides(cfg)
+        probe = EnvFactory(cfg.env.scenario, self.env_overrides, 1, cfg.device, False)()
         self.shapes = ObservationShapes.from_spec(probe.observation_spec)
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec)
         self.model.to(self.device)
@@ -131,12 +132,12 @@ class Trainer:
         """The signal that asked the run to stop (it then checkpoints and returns)."""
         self.scheduler: CurriculumScheduler | None = None
         if cfg.curriculum != "none":
-            spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+            spec = load_scenario(cfg.env.scenario, **self.env_overrides)
             self.scheduler = CurriculumScheduler(load_curriculum(cfg.curriculum, spec))
         if resume_from is not None:
             self.load_state(load(resume_from))
         self.env_factory = EnvFactory(
-            cfg.env.scenario, cfg.env.overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
+            cfg.env.scenario, self.env_overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
             stage=self.scheduler.stage_kwargs() if self.scheduler else None,
         )
         self.collector = make_collector(
@@ -308,7 +309,7 @@ class Trainer:
 
         v = self.cfg.eval
         if self._validation_env is None:
-            over = merge(dict(self.cfg.env.overrides), {"goals": {"resample": "every_episode"}})
+            over = merge(self.env_overrides, {"goals": {"resample": "every_episode"}})
             over = merge(over, {"sim": {"compile": self.cfg.env.compile}})
             self._validation_env = make_env(self.cfg.env.scenario, num_envs=v.num_envs, device=self.cfg.device, **over)
         self.model.eval()
