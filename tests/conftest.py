@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import math
+import os
 
-import pytest
-import torch
+# scenarios default to sim.compile=auto; the suite builds hundreds of short-lived environments,
+# which compiling would slow down: they run eagerly unless a test asks for compile=true
+os.environ.setdefault("MRTA_SIM_COMPILE", "0")
 
-from mrta.envs import MultiRobotEnv, load_scenario
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from mrta.envs import MultiRobotEnv, load_scenario  # noqa: E402
 
 MID = 8  # the action bin that maps to 0 (17 bins)
 MAX = 16  # the action bin that maps to +1

@@ -96,3 +96,35 @@ def test_compiled_lidar_matches_eager():
     eager = w.lidar()
     assert torch.allclose(subset, eager[[1, 5]], atol=1e-4)
     assert torch.allclose(compiled, eager, atol=1e-4)
+
+
+def test_sim_compile_auto_compiles_large_batches_and_falls_back_to_eager(monkeypatch):
+    """``sim.compile: auto`` (the scenario default): compiled from AUTO_COMPILE_MIN_ENVS arenas,
+    eager below; a compiler that fails gives one warning and the same numbers eagerly."""
+    from mrta.envs import make_env, sim
+
+    monkeypatch.delenv("MRTA_SIM_COMPILE", raising=False)
+    assert sim.compile_mode("auto", sim.AUTO_COMPILE_MIN_ENVS) == "auto"
+    assert sim.compile_mode("auto", sim.AUTO_COMPILE_MIN_ENVS - 1) is False
+    assert sim.compile_mode(True, 1) is True and sim.compile_mode(False, 1024) is False
+    monkeypatch.setenv("MRTA_SIM_COMPILE", "0")
+    assert sim.compile_mode("auto", 1024) is False
+    monkeypatch.delenv("MRTA_SIM_COMPILE")
+
+    def broken_compile(fn, **options):
+        def run(*args, **kwargs):
+            raise RuntimeError("InductorError: no working C++ compiler found\ndetails")
+        return run
+
+    monkeypatch.setattr(sim.torch, "compile", broken_compile)
+    env = make_env("full", num_envs=sim.AUTO_COMPILE_MIN_ENVS)
+    assert env.spec.sim.compile == "auto"
+    eager = make_env("full", num_envs=sim.AUTO_COMPILE_MIN_ENVS, sim={"compile": False})
+    for e in (env, eager):
+        e.set_seed(3)
+    with pytest.warns(RuntimeWarning, match="torch.compile of beam_kernel failed .*no working C.. compiler") as record:
+        td = env.reset()
+    assert torch.equal(td["agents", "observation", "lidar"], eager.reset()["agents", "observation", "lidar"])
+    n = len(record)
+    env.reset()  # already eager: no more warnings for this kernel
+    assert sum("beam_kernel" in str(w.message) for w in record) == 1 and len(record) == n

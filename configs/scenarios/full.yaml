@@ -58,5 +58,5 @@ reward:
     time: {weight: 1.0}         # eq. 8 corrected: -t / T_max
 sim:
   backend: torch                # torch: batched kinematic world (training); pymunk: contact physics, CPU (checking)
-  compile: false                # torch.compile the lidar (faster after a few seconds of compiling)
+  compile: auto                 # torch.compile the kernels: true | false | auto (from 32 arenas, eager where compiling fails)
   pymunk_steps: 5               # pymunk backend only: physics steps per control sub-step (20 ms each)

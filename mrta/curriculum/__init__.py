@@ -2,6 +2,13 @@
 
 from mrta.curriculum.outcomes import EpisodeOutcomes
 from mrta.curriculum.scheduler import CurriculumScheduler, Promotion
-from mrta.curriculum.stages import CompletionCriteria, Curriculum, Stage, load_curriculum, slot_overrides
+from mrta.curriculum.stages import (
+           CompletionCriteria,
+           Curriculum,
+           Stage,
+           load_curriculum,
+           slot_overrides,
+)
 
-__all__ = ["CompletionCriteria", "Curriculum", "CurriculumScheduler", "EpisodeOutcomes", "Promotion", "Stage", "load_curriculum"]
+__all__ = ["CompletionCriteria", "Curriculum", "CurriculumScheduler", "EpisodeOutcomes", "Promotion", "Stage", "load_curriculum",
+           "slot_overrides"]

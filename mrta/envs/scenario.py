@@ -179,8 +179,12 @@ class Sim:
     backend: Literal["torch", "pymunk"] = "torch"
     """``torch``: the batched kinematic world (fast, for training). ``pymunk``: the same world with
     contact physics, one ``pymunk.Space`` per arena (CPU only; for checking a trained policy)."""
-    compile: bool = False
-    """Compile the lidar with torch.compile (seconds once per shape; several times faster)."""
+    compile: Literal["auto", True, False] = "auto"
+    """torch.compile the simulator kernels (lidar, physics sub-step, spawn distances): ``true``,
+    ``false``, or ``auto``: compiled from ``AUTO_COMPILE_MIN_ENVS`` arenas on (below that the
+    seconds of compiling outweigh the gain), eager with one warning where compiling fails (no
+    C++ compiler), and eager when the environment variable ``MRTA_SIM_COMPILE=0`` is set (the
+    test suite sets it)."""
     pymunk_steps: int = 5
     """pymunk backend: physics steps per world sub-step (0.1 s control period / 5 = 20 ms each)."""
 

@@ -12,6 +12,8 @@ so a stage change never touches an episode in progress.
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -26,6 +28,49 @@ FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
 times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
 registers (measured in benchmarks/RESULTS.md)."""
+
+AUTO_COMPILE_MIN_ENVS = 32
+"""``sim.compile: auto`` compiles from this many arenas on (benchmarks/RESULTS.md)."""
+
+
+def compile_mode(setting: bool | str, num_envs: int) -> bool | str:
+    """``sim.compile`` resolved for a world of ``num_envs`` arenas: ``True``, ``False`` or
+    ``"auto"`` (compile, falling back to eager where compiling fails)."""
+    if setting != "auto":
+        return bool(setting)
+    if os.environ.get("MRTA_SIM_COMPILE", "1") == "0" or num_envs < AUTO_COMPILE_MIN_ENVS:
+        return False
+    return "auto"
+
+
+def compiled(fn, mode: bool | str, **options):
+    """``fn`` under ``torch.compile(**options)`` (``True``), as it is (``False``), or, for
+    ``"auto"``, compiled with a fall-back to ``fn`` if compiling fails."""
+    if mode is False:
+        return fn
+    if mode is True:
+        return torch.compile(fn, **options)
+    return _CompiledOrEager(fn, torch.compile(fn, **options))
+
+
+class _CompiledOrEager:
+    """Calls the compiled function; if compiling fails (no C++ compiler, an unsupported
+    platform), warns once and calls the eager one from then on. An error of the function itself
+    is raised again by the eager call."""
+
+    def __init__(self, fn, compiled_fn) -> None:
+        self.fn, self.compiled_fn = fn, compiled_fn
+
+    def __call__(self, *args, **kwargs):
+        if self.compiled_fn is not None:
+            try:
+                return self.compiled_fn(*args, **kwargs)
+            except Exception as e:  # noqa: BLE001 - inductor and dynamo raise many types
+                first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+                warnings.warn(f"sim.compile=auto: torch.compile of {self.fn.__name__} failed "
+                              f"({type(e).__name__}: {first[:200]}); running it eagerly", RuntimeWarning, stacklevel=2)
+                self.compiled_fn = None
+        return self.fn(*args, **kwargs)
 
 
 class SpawnError(RuntimeError):
@@ -114,12 +159,11 @@ class World:
         ang = beam_angles(spec.lidar.beams, device=dev)
         self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
         # full batch: one static shape; reset subsets: any size, one dynamic compilation
-        self._kernel = torch.compile(beam_kernel, dynamic=False, options=FUSE_BEAMS) if spec.sim.compile else beam_kernel
-        self._kernel_subset = (
-            torch.compile(beam_kernel, dynamic=True, options=FUSE_BEAMS) if spec.sim.compile else beam_kernel
-        )
-        self._substep = torch.compile(physics.substep, dynamic=False) if spec.sim.compile else physics.substep
-        self._static_gap_fn = torch.compile(physics.static_gap, dynamic=True) if spec.sim.compile else physics.static_gap
+        mode = compile_mode(spec.sim.compile, B)
+        self._kernel = compiled(beam_kernel, mode, dynamic=False, options=FUSE_BEAMS)
+        self._kernel_subset = compiled(beam_kernel, mode, dynamic=True, options=FUSE_BEAMS)
+        self._substep = compiled(physics.substep, mode, dynamic=False)
+        self._static_gap_fn = compiled(physics.static_gap, mode, dynamic=True)
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
         self._failed: str | None = None  # the first entity that did not fit, for SpawnError
 
