@@ -25,6 +25,25 @@ from mrta.envs.scenario import ScenarioSpec
 ENV_ID = "mrta/MultiRobotTaskNav-v0"
 
 
+def robot_spaces(spec: ScenarioSpec, lead: tuple[int, ...] = ()) -> dict[str, spaces.Space]:
+    """The spaces of one robot's observation entries (``lead`` dimensions in front, e.g. the
+    robot slots): ``("agents", "observation")`` of the TorchRL environment, masks as int8 0/1
+    boxes (torchrl's GymEnv converts only 1-D MultiBinary spaces)."""
+    R, G, H, L = spec.robots.slots, spec.goals.slots, spec.observation.history, spec.lidar_bins
+    box = lambda *shape, low=-np.inf: spaces.Box(low, np.inf, (*lead, *shape), np.float32)  # noqa: E731
+    out: dict[str, spaces.Space] = {
+        "goals": box(H, 4, G),
+        "others": box(H, R - 1, 4, G),
+        "lidar": box(H, 2, L),
+        "time": box(1, low=0.0),
+        "goal_mask": spaces.Box(0, 1, (*lead, G), np.int8),
+        "other_mask": spaces.Box(0, 1, (*lead, R - 1), np.int8),
+    }
+    if spec.observation.claimed_flags:
+        out["goal_claimed"] = spaces.Box(0.0, 1.0, (*lead, G), np.float32)
+    return out
+
+
 class MultiRobotGymEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -39,21 +58,10 @@ class MultiRobotGymEnv(gymnasium.Env):
                                 f"(scenario sections: {sorted(sections)})")
         self.env = make_env(scenario, num_envs=1, **overrides)
         spec = self.env.spec
-        R, G, H, L = spec.robots.slots, spec.goals.slots, spec.observation.history, spec.lidar_bins
+        R = spec.robots.slots
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.episode.control_period)}
-        box = lambda *shape, low=-np.inf: spaces.Box(low, np.inf, shape, np.float32)  # noqa: E731
-        obs = {
-            "goals": box(R, H, 4, G),
-            "others": box(R, H, R - 1, 4, G),
-            "lidar": box(R, H, 2, L),
-            "time": box(R, 1, low=0.0),
-            # 0/1 masks as int8 boxes (torchrl's GymEnv converts only 1-D MultiBinary spaces)
-            "goal_mask": spaces.Box(0, 1, (R, G), np.int8),
-            "other_mask": spaces.Box(0, 1, (R, R - 1), np.int8),
-            "active": spaces.Box(0, 1, (R,), np.int8),
-        }
-        if spec.observation.claimed_flags:
-            obs["goal_claimed"] = spaces.Box(0.0, 1.0, (R, G), np.float32)
+        obs = robot_spaces(spec, (R,))
+        obs["active"] = spaces.Box(0, 1, (R,), np.int8)
         self.observation_space = spaces.Dict(obs)
         self.action_space = spaces.MultiDiscrete(np.full((2, R), ACTION_BINS, dtype=np.int64))
         self.R = R
