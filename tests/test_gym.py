@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mrta  # noqa: F401  (registers the environment)
-from mrta.envs.gym import ENV_ID
+from mrta import GYM_ENV_ID as ENV_ID
 
 
 def test_registered_and_passes_the_gymnasium_checker():

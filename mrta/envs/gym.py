@@ -22,8 +22,6 @@ from gymnasium import spaces
 from mrta.envs.env import ACTION_BINS, make_env
 from mrta.envs.scenario import ScenarioSpec
 
-ENV_ID = "mrta/MultiRobotTaskNav-v0"
-
 
 def robot_spaces(spec: ScenarioSpec, lead: tuple[int, ...] = ()) -> dict[str, spaces.Space]:
     """The spaces of one robot's observation entries (``lead`` dimensions in front, e.g. the
@@ -111,9 +109,3 @@ class MultiRobotGymEnv(gymnasium.Env):
 
     def close(self) -> None:
         self.env.close()
-
-
-def register() -> None:
-    """Make ``gymnasium.make(ENV_ID, ...)`` work (called on ``import mrta``)."""
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="mrta.envs.gym:MultiRobotGymEnv", disable_env_checker=False)

@@ -11,6 +11,8 @@ trained without observation.claimed_flags).
 from __future__ import annotations
 
 import copy
+import dataclasses
+import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +22,7 @@ import torch
 from torch import Tensor, nn
 
 from mrta.config import ConfigError, build, cli_args
+from mrta.envs.env import ACTION_BINS
 from mrta.models.policy import Encoder, ObservationShapes, PolicyHead
 
 
@@ -83,6 +86,8 @@ class ExportConfig:
 
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
+    """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy was
+    trained for as ``mrta.scenario`` metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
     out = Path(out)
     actor = inference_actor(load_model(checkpoint))
     inputs = example_inputs(actor.encoder.shapes, (1,))
@@ -94,8 +99,32 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     else:
         torch.onnx.export(actor, inputs, str(tmp), input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
                           dynamo=True, external_data=False)
+        add_metadata(tmp, {"mrta.scenario": json.dumps(dataclasses.asdict(trained_scenario(checkpoint))),
+                           "mrta.action_bins": str(ACTION_BINS)})
     tmp.replace(out)
     return out
+
+
+def add_metadata(path: Path, entries: dict[str, str]) -> None:
+    """Set ``metadata_props`` of the ONNX file at ``path`` (in place)."""
+    import onnx
+
+    model = onnx.load(str(path))
+    for key, value in entries.items():
+        prop = model.metadata_props.add()
+        prop.key, prop.value = key, value
+    onnx.save(model, str(path))
+
+
+def trained_scenario(checkpoint: str | Path):
+    """The ``ScenarioSpec`` of the task a checkpoint was trained for (``env.scenario`` with
+    ``env.overrides``)."""
+    from mrta.envs import load_scenario
+    from mrta.train.checkpoint import load
+    from mrta.train.config import TrainConfig
+
+    cfg = build(TrainConfig, load(checkpoint)["config"])
+    return load_scenario(cfg.env.scenario, **cfg.env.overrides)
 
 
 def load_model(checkpoint: str | Path):

@@ -1,0 +1,235 @@
+"""The exported policy on a robot: raw inputs in ROS conventions in, a ``Twist`` out.
+
+    from mrta.deploy import LaserScan, PolicyRunner
+    runner = PolicyRunner("pretrained/mrta_full_task_actor.onnx", robot=0)
+    runner.reset(poses, goals)                  # at the episode start
+    v, w = runner.act(scan, poses, goals)       # every control period (0.1 s)
+
+``PolicyRunner`` builds exactly the observation the simulator gives the policy
+(``mrta.envs.observation``): distance and bearing to every goal for every robot, their time
+derivatives, the frame history, the lidar min-pooled to the policy's bins with its derivative,
+the time since the start, the goal masks and "claimed" flags. Goal claims are tracked from the
+poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
+claims the nearest one and parks there); a parked robot gets ``(0, 0)``.
+
+Only numpy and onnxruntime are imported (no torch). The scenario parameters the observation
+needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
+ONNX file's ``mrta.scenario`` metadata, written by ``scripts/export.py format=onnx``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class LaserScan:
+    """The fields of a ``sensor_msgs/LaserScan`` the policy reads. Reading ``k`` lies at angle
+    ``angle_min + k * angle_increment`` (radians, counter-clockwise from the robot's heading;
+    a negative increment is a clockwise scan). ``inf`` is no return, ``-inf`` too close, ``nan``
+    invalid; the LDS-01 reports 0 for no return."""
+
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles mapped to ``[-pi, pi)``."""
+    return np.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def read_scenario(session) -> dict[str, Any]:
+    """The ``mrta.scenario`` metadata of an exported actor's ``onnxruntime.InferenceSession``
+    (a ``ScenarioSpec`` as a dict)."""
+    raw = session.get_modelmeta().custom_metadata_map.get("mrta.scenario")
+    if raw is None:
+        raise ValueError("the ONNX file has no 'mrta.scenario' metadata: export it again with "
+                         "scripts/export.py format=onnx, or pass scenario=")
+    return json.loads(raw)
+
+
+class ScanResampler:
+    """A scan of any beam count and angle convention to the policy's beams (nearest reading by
+    angle, then min-pooled to its bins), with ROS range conventions mapped to the simulator's:
+    no return (``inf``, ``nan``, 0, above the scan's ``range_max``) reads ``range_max``, too
+    close (``-inf``, below ``range_min``) reads ``range_min``. Policy beams that no reading
+    covers (a scan narrower than 360 degrees) read ``range_max``."""
+
+    def __init__(self, beams: int, bins: int, range_min: float, range_max: float) -> None:
+        if beams % bins:
+            raise ValueError(f"lidar bins {bins} must divide the beams {beams}")
+        self.beams, self.bins, self.range_min, self.range_max = beams, bins, range_min, range_max
+        self.angles = np.arange(beams) * (2 * math.pi / beams)
+        self._layout: tuple[int, float, float] | None = None
+        self._index = self._covered = None
+
+    def _indices(self, n: int, angle_min: float, inc: float) -> None:
+        if self._layout == (n, angle_min, inc):
+            return
+        if n == 0 or not math.isfinite(inc) or inc == 0:
+            raise ValueError(f"scan needs readings and a non-zero angle_increment, got {n} readings, increment {inc}")
+        read = angle_min + np.arange(n) * inc
+        gap = np.abs(wrap_angle(self.angles[:, None] - read[None, :]))  # [beams, n]
+        self._index = gap.argmin(1)
+        self._covered = gap[np.arange(self.beams), self._index] <= abs(inc) / 2 + 1e-9
+        self._layout = (n, angle_min, inc)
+
+    def __call__(self, scan: LaserScan) -> np.ndarray:
+        """``[bins]`` float32 readings in ``[range_min, range_max]``."""
+        r = np.asarray(scan.ranges, dtype=np.float64)
+        self._indices(r.size, float(scan.angle_min), float(scan.angle_increment))
+        close = (r == -np.inf) | ((r > 0) & (r < scan.range_min))
+        none = ~np.isfinite(r) & ~close | (r <= 0) & ~close | (r > scan.range_max)
+        r = np.where(close, self.range_min, np.where(none, self.range_max, r))
+        beams = np.where(self._covered, r[self._index], self.range_max).clip(self.range_min, self.range_max)
+        return beams.reshape(self.bins, -1).min(1).astype(np.float32)
+
+
+class PolicyRunner:
+    """One robot's exported actor with the observation state it needs between calls.
+
+    Args:
+        onnx_path: an actor written by ``scripts/export.py format=onnx``.
+        robot: this robot's slot among the poses passed to ``reset`` and ``act``.
+        scenario: the scenario dict, if the file has no ``mrta.scenario`` metadata.
+    """
+
+    def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None) -> None:
+        import onnxruntime
+
+        self.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        self.spec = scenario if scenario is not None else read_scenario(self.session)
+        shapes = {i.name: i.shape for i in self.session.get_inputs()}
+        H, _, G = shapes["goals"][-3:]
+        self.H, self.G, self.R, self.L = int(H), int(G), int(shapes["others"][-3]) + 1, int(shapes["lidar"][-1])
+        if not 0 <= robot < self.R:
+            raise ValueError(f"robot must be a slot in [0, {self.R}), got {robot}")
+        self.robot = robot
+        lid = self.spec["lidar"]
+        self.resample = ScanResampler(int(lid["beams"]), self.L, float(lid["range_min"]), float(lid["range_max"]))
+        self.dt = float(self.spec["episode"]["control_period"])
+        self.tolerance = float(self.spec["goals"]["tolerance"])
+        self.claimed_flags = bool(self.spec["observation"]["claimed_flags"])
+        self.hide_claimed = bool(self.spec["observation"]["hide_claimed"])
+        r = self.spec["robots"]
+        self.v_max, self.w_max = float(r["max_linear_speed"]), float(r["max_angular_speed"])
+        self.v_rev = self.v_max if r.get("max_reverse_speed") is None else float(r["max_reverse_speed"])
+        self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
+        self.perm = (np.arange(self.R)[:, None] + np.arange(1, self.R)) % self.R  # others of robot i: i+1, i+2, ...
+        self.steps = 0
+        self.last_observation: dict[str, np.ndarray] | None = None
+
+    # -- inputs -------------------------------------------------------------------------------
+    def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Poses ``[R, 3]``, goals ``[G, 2]`` padded to the slots, and which slots are used."""
+        poses, goals = np.asarray(poses, np.float64).reshape(-1, 3), np.asarray(goals, np.float64).reshape(-1, 2)
+        n, m = len(poses), len(goals)
+        if not self.robot < n <= self.R:
+            raise ValueError(f"poses must hold 1 to {self.R} robots including this one (slot {self.robot}), got {n}")
+        if not 1 <= m <= self.G:
+            raise ValueError(f"goals must hold 1 to {self.G} goals, got {m}")
+        pos, yaw = np.full((self.R, 2), -100.0), np.zeros(self.R)
+        pos[:n], yaw[:n] = poses[:, :2], poses[:, 2]
+        gpos = np.full((self.G, 2), -100.0)
+        gpos[:m] = goals
+        return pos, yaw, gpos, np.arange(self.R) < n, np.arange(self.G) < m
+
+    def _polar(self, pos: np.ndarray, yaw: np.ndarray, gpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = gpos[None, :, :] - pos[:, None, :]  # [R, G, 2]
+        return np.linalg.norm(d, axis=-1), wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - yaw[:, None])
+
+    # -- episode ------------------------------------------------------------------------------
+    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray) -> None:
+        """Start an episode: the history is filled with this first frame (derivatives 0)."""
+        pos, yaw, gpos, ract, gact = self._team(poses, goals)
+        dist, bearing = self._polar(pos, yaw, gpos)
+        valid = ract[:, None] & gact[None, :]
+        self.owner = np.full(self.G, -1)
+        self.done = np.zeros(self.R, dtype=bool)
+        self.dist, self.bearing = dist, bearing
+        self.lidar = self.resample(scan)
+        frame = np.stack((dist, bearing, np.zeros_like(dist), np.zeros_like(dist)), axis=1) * valid[:, None, :]
+        self.goals_h = np.repeat(frame[:, None], self.H, axis=1)  # [R, H, 4, G]
+        self.scan_h = np.repeat(np.stack((self.lidar, np.zeros_like(self.lidar)))[None], self.H, axis=0)  # [H, 2, L]
+        self.ract, self.gact = ract, gact
+        self.steps = 0
+        self.last_observation = self._observation(0.0)
+
+    def _claim(self, dist: np.ndarray) -> None:
+        """The simulator's rule: each driving robot claims the nearest unclaimed goal within
+        tolerance; of two robots reaching one goal together the closer (then the lower slot) wins."""
+        within = (dist <= self.tolerance) & self.gact[None, :] & (self.ract & ~self.done)[:, None]
+        free = within & (self.owner < 0)[None, :]
+        choice = np.where(free, dist, np.inf).argmin(1)
+        wants = free.any(1)
+        for g in np.unique(choice[wants]):
+            rivals = np.flatnonzero(wants & (choice == g))
+            winner = rivals[np.argmin(dist[rivals, g])]  # argmin keeps the lowest slot on ties
+            self.owner[g] = winner
+            self.done[winner] = True
+
+    def act(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, t: float | None = None) -> tuple[float, float]:
+        """The command after the previous one ran for a control period: ``(linear m/s, angular
+        rad/s)``. ``poses`` ``[n, 3]`` (x, y, yaw) of the team in a common frame, this robot at
+        slot ``robot``; ``goals`` ``[m, 2]``; ``t`` seconds since the episode started (by
+        default control periods counted since ``reset``)."""
+        if self.last_observation is None:
+            raise RuntimeError("call reset() at the episode start before act()")
+        pos, yaw, gpos, ract, gact = self._team(poses, goals)
+        if not (np.array_equal(ract, self.ract) and np.array_equal(gact, self.gact)):
+            raise ValueError("the number of robots and goals is fixed for an episode: call reset() to change it")
+        self.steps += 1
+        dist, bearing = self._polar(pos, yaw, gpos)
+        self._claim(dist)
+        valid = ract[:, None] & gact[None, :]
+        ddist = (dist - self.dist) / self.dt
+        dbear = wrap_angle(bearing - self.bearing) / self.dt
+        self.dist, self.bearing = dist, bearing
+        lid = self.resample(scan)
+        dlid = (lid - self.lidar) / self.dt
+        self.lidar = lid
+        frame = np.stack((dist, bearing, ddist, dbear), axis=1) * valid[:, None, :]
+        self.goals_h = np.concatenate((frame[:, None], self.goals_h[:, :-1]), axis=1)
+        self.scan_h = np.concatenate((np.stack((lid, dlid))[None], self.scan_h[:-1]), axis=0)
+        self.last_observation = self._observation(self.steps * self.dt if t is None else float(t))
+        if self.done[self.robot]:
+            return 0.0, 0.0
+        return self.twist(*self._policy(self.last_observation))
+
+    # -- observation and policy -----------------------------------------------------------------
+    def _observation(self, t: float) -> dict[str, np.ndarray]:
+        i = self.robot
+        goal_mask = self.gact.copy()
+        if self.hide_claimed:
+            goal_mask &= (self.owner < 0) | (self.owner == i)
+        other_mask = self.ract[self.perm[i]]
+        others = self.goals_h[self.perm[i]] * other_mask[:, None, None, None]  # [R-1, H, 4, G]
+        return {
+            "goals": self.goals_h[i].astype(np.float32),
+            "others": others.transpose(1, 0, 2, 3).astype(np.float32),
+            "lidar": self.scan_h.astype(np.float32),
+            "time": np.array([t], dtype=np.float32),
+            "goal_mask": goal_mask,
+            "other_mask": other_mask,
+            "goal_claimed": ((self.owner >= 0) & goal_mask).astype(np.float32),
+        }
+
+    def _policy(self, obs: dict[str, np.ndarray]) -> tuple[int, int]:
+        feeds = {name: obs[name][None] for name in (i.name for i in self.session.get_inputs())}
+        lin, ang = self.session.run(None, feeds)
+        return int(lin.reshape(-1)[0]), int(ang.reshape(-1)[0])
+
+    def twist(self, linear_bin: int, angular_bin: int) -> tuple[float, float]:
+        """The bins as velocities, as the simulator maps them (``mrta.envs.bin_speeds``)."""
+        unit = lambda k: k * (2.0 / (self.bins - 1)) - 1.0  # noqa: E731
+        v = 0.5 * (self.v_max + self.v_rev) * unit(linear_bin) + 0.5 * (self.v_max - self.v_rev)
+        return float(v), float(unit(angular_bin) * self.w_max)
