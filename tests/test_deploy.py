@@ -4,6 +4,7 @@ and the same actions as the policy inside the simulator, on recorded episodes.""
 import math
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,59 +43,73 @@ def raw_inputs(w) -> tuple[np.ndarray, ...]:
     return w.lidar()[0].numpy(), poses, w.goal_pos[0].numpy()
 
 
-def run_episodes(seed: int, episodes: int, scan_fn) -> tuple[int, int]:
-    """Steps checked and claims seen: the env runs the ONNX actor on its own observation; every
-    robot's runner gets only the raw scan, the poses and the goals, and must agree."""
+@dataclass
+class Step:
+    """One recorded control step of arena 0: the raw inputs and what the policy commanded."""
+
+    ranges: np.ndarray  # [R, 360]
+    poses: np.ndarray  # [R, 3]
+    goals: np.ndarray  # [G, 2]
+    commands: list  # per robot (m/s, rad/s); (0, 0) for a robot that does not act
+    observation: dict  # the env's per-robot observation entries [R, ...]
+
+
+def record(seed: int, episodes: int) -> list[list[Step]]:
+    """Episodes of the shipped ONNX actor inside the env, on the env's own observation."""
     env = make_env("full", num_envs=1, **{"robots.max_reverse_speed": 0.0, "observation.lidar_bins": 90})
     env.set_seed(seed)
     session = ort.InferenceSession(str(ACTOR), providers=["CPUExecutionProvider"])
     names = [i.name for i in session.get_inputs()]
-    runners = [PolicyRunner(ACTOR, robot=i) for i in range(env.R)]
-    checked = claims = 0
+    runner = PolicyRunner(ACTOR)  # only for its bin-to-twist mapping
+    out = []
     for _ in range(episodes):
-        td = env.reset()
-        ranges, poses, goals = raw_inputs(env.world)
-        for i, r in enumerate(runners):
-            r.reset(scan_fn(ranges[i]), poses, goals)
+        td, steps = env.reset(), []
         for _ in range(1200):
-            obs = td["agents", "observation"]
+            obs = {k: td["agents", "observation", k][0].numpy() for k in names}
+            acting = td["agents", "active"][0, :, 0]
             lin, ang = torch.zeros(1, env.R, dtype=torch.long), torch.zeros(1, env.R, dtype=torch.long)
-            for i, r in enumerate(runners):
-                mine = {k: obs[k][0, i].numpy() for k in names}
-                for k in names:  # the runner's observation is the env's
-                    np.testing.assert_allclose(r.last_observation[k].astype(np.float32), mine[k].astype(np.float32),
-                                               rtol=1e-4, atol=2e-3, err_msg=f"robot {i} {k}")
-                a, b = session.run(None, {k: v[None] for k, v in mine.items()})
+            for i in range(env.R):
+                a, b = session.run(None, {k: v[i][None] for k, v in obs.items()})
                 lin[0, i], ang[0, i] = int(a[0]), int(b[0])
+            commands = [runner.twist(int(lin[0, i]), int(ang[0, i])) if acting[i] else (0.0, 0.0) for i in range(env.R)]
+            steps.append(Step(*raw_inputs(env.world), commands, obs))
             td["agents", "action", "linear"], td["agents", "action", "angular"] = lin, ang
-            nxt = env.step(td)["next"]
-            claims += int(nxt["agents", "reached_goal"].sum())
-            if nxt["done"].item():
+            td = env.step(td)["next"]
+            if td["done"].item():
                 break
-            ranges, poses, goals = raw_inputs(env.world)
-            got = [r.act(scan_fn(ranges[i]), poses, goals) for i, r in enumerate(runners)]
-            acting_next = nxt["agents", "active"][0, :, 0]
-            # the runner answers for the step that follows: compare once the env has chosen it
-            td = nxt
-            obs = td["agents", "observation"]
+        out.append(steps)
+    return out
+
+
+def check_runners(episodes: list[list[Step]], scan_fn) -> int:
+    """Every robot's runner, from the raw scan, the poses and the goals only, builds the env's
+    observation and commands what the policy commanded, on every step; returns steps checked."""
+    runners = [PolicyRunner(ACTOR, robot=i) for i in range(4)]
+    checked = 0
+    for steps in episodes:
+        for k, st in enumerate(steps):
             for i, r in enumerate(runners):
-                if acting_next[i]:
-                    a, b = session.run(None, {k: obs[k][0, i].numpy()[None] for k in names})
-                    assert got[i] == r.twist(int(a[0]), int(b[0])), f"robot {i} step {checked}"
-                else:
-                    assert got[i] == (0.0, 0.0)
+                got = (r.reset if k == 0 else r.act)(scan_fn(st.ranges[i]), st.poses, st.goals)
+                for name, value in st.observation.items():
+                    np.testing.assert_allclose(r.last_observation[name].astype(np.float32), value[i].astype(np.float32),
+                                               rtol=1e-4, atol=2e-3, err_msg=f"robot {i} step {k} {name}")
+                assert got == st.commands[i], f"robot {i} step {k}"
             checked += 1
-    return checked, claims
+    return checked
 
 
-def test_runner_chooses_the_policys_actions_from_raw_lds01_scans_and_poses():
-    checked, claims = run_episodes(seed=5, episodes=2, scan_fn=lambda r: lds01(r, 3.5))
-    assert checked > 100 and claims >= 2  # long enough to see robots park on goals
+@pytest.fixture(scope="module")
+def episodes():
+    return record(seed=5, episodes=2)
 
 
-def test_runner_reads_any_beam_count_and_angle_convention():
-    checked, _ = run_episodes(seed=6, episodes=1, scan_fn=half_degree_clockwise)
-    assert checked > 20
+def test_runner_chooses_the_policys_actions_from_raw_lds01_scans_and_poses(episodes):
+    parked = sum(c == (0.0, 0.0) for st in episodes[0] for c in st.commands)
+    assert check_runners(episodes, lambda r: lds01(r, 3.5)) > 100 and parked > 0  # robots park on goals
+
+
+def test_runner_reads_any_beam_count_and_angle_convention(episodes):
+    assert check_runners(episodes[:1], half_degree_clockwise) > 20
 
 
 def test_scan_conventions_map_to_the_simulators_readings():
@@ -131,3 +146,56 @@ def test_bad_inputs_are_named():
         r.reset(scan, np.zeros((4, 3)), np.ones((0, 2)))
     with pytest.raises(ValueError, match="angle_increment"):
         r.reset(LaserScan(np.zeros(360), 0.0, 0.0, 0.12, 3.5), np.zeros((4, 3)), np.ones((4, 2)))
+
+
+def write_bag(path: Path, steps: list[Step], robots: list[str], t0_ns: int = 1_700_000_000 * 10**9) -> None:
+    from mrta.deploy.bags import BagWriter
+
+    with BagWriter(path) as bag:
+        bag.goals("/goals", t0_ns, steps[0].goals)
+        for k, st in enumerate(steps):
+            stamp = t0_ns + k * 100_000_000
+            for i, ns in enumerate(robots):
+                bag.scan(f"/{ns}/scan", stamp, lds01(st.ranges[i], 3.5))
+                bag.odom(f"/{ns}/odom", stamp, *st.poses[i])
+
+
+@pytest.mark.parametrize("kind", ["ros2", "ros1"])
+def test_replay_bag_writes_the_policys_cmd_vel(tmp_path, episodes, kind):
+    """A bag recorded from a simulator episode: the replayed /tb3_i/cmd_vel are the commands the
+    policy gave in the simulator, step by step."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    robots = [f"tb3_{i}" for i in range(4)]
+    suffix = ".bag" if kind == "ros1" else ""
+    bag, out = tmp_path / f"episode{suffix}", tmp_path / f"commands{suffix}"
+    write_bag(bag, episodes[0], robots)
+    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay_bag.py"), f"bag={bag}", f"policy={ACTOR}",
+                          f"out={out}", f"robots=[{','.join(robots)}]"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    sent: dict[str, list] = {f"/{ns}/cmd_vel": [] for ns in robots}
+    with AnyReader([out]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            sent[conn.topic].append((msg.linear.x, msg.angular.z))
+    for i, ns in enumerate(robots):
+        expected = [st.commands[i] for st in episodes[0]]
+        assert len(sent[f"/{ns}/cmd_vel"]) == len(expected)
+        np.testing.assert_allclose(sent[f"/{ns}/cmd_vel"], expected, atol=1e-6, err_msg=ns)
+
+
+def test_replay_bag_bad_input_is_one_line(tmp_path, episodes):
+    write_bag(tmp_path / "b", episodes[0][:3], ["tb3_0"])
+    script = str(ROOT / "scripts" / "replay_bag.py")
+    cases = [
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'b'}"], "exists"),
+        ([f"bag={tmp_path / 'none'}", f"policy={ACTOR}", f"out={tmp_path / 'o1'}"], "no such file"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o2'}", "robots=[tb3_5]"], "no topic /tb3_5/"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o3'}", "goals=[1, 2]"], "goals must be a list"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o4.bag'}"], "same kind of bag"),
+    ]
+    for args, match in cases:
+        res = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2 and match in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)
+        assert len(res.stderr.strip().splitlines()) == 1

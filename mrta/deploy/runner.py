@@ -2,8 +2,8 @@
 
     from mrta.deploy import LaserScan, PolicyRunner
     runner = PolicyRunner("pretrained/mrta_full_task_actor.onnx", robot=0)
-    runner.reset(poses, goals)                  # at the episode start
-    v, w = runner.act(scan, poses, goals)       # every control period (0.1 s)
+    v, w = runner.reset(scan, poses, goals)     # at the episode start: its first command
+    v, w = runner.act(scan, poses, goals)       # then every control period (0.1 s)
 
 ``PolicyRunner`` builds exactly the observation the simulator gives the policy
 (``mrta.envs.observation``): distance and bearing to every goal for every robot, their time
@@ -148,8 +148,9 @@ class PolicyRunner:
         return np.linalg.norm(d, axis=-1), wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - yaw[:, None])
 
     # -- episode ------------------------------------------------------------------------------
-    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray) -> None:
-        """Start an episode: the history is filled with this first frame (derivatives 0)."""
+    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray) -> tuple[float, float]:
+        """Start an episode (the history is filled with this first frame, derivatives 0) and
+        return its first command, as ``act``."""
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
         dist, bearing = self._polar(pos, yaw, gpos)
         valid = ract[:, None] & gact[None, :]
@@ -163,6 +164,7 @@ class PolicyRunner:
         self.ract, self.gact = ract, gact
         self.steps = 0
         self.last_observation = self._observation(0.0)
+        return self._command()
 
     def _claim(self, dist: np.ndarray) -> None:
         """The simulator's rule: each driving robot claims the nearest unclaimed goal within
@@ -201,6 +203,10 @@ class PolicyRunner:
         self.goals_h = np.concatenate((frame[:, None], self.goals_h[:, :-1]), axis=1)
         self.scan_h = np.concatenate((np.stack((lid, dlid))[None], self.scan_h[:-1]), axis=0)
         self.last_observation = self._observation(self.steps * self.dt if t is None else float(t))
+        return self._command()
+
+    def _command(self) -> tuple[float, float]:
+        """The policy's twist for the current observation; ``(0, 0)`` once this robot parked."""
         if self.done[self.robot]:
             return 0.0, 0.0
         return self.twist(*self._policy(self.last_observation))

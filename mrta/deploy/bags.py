@@ -1,0 +1,234 @@
+"""ROS 1 and ROS 2 bags without ROS (``rosbags``): what the policy would have commanded.
+
+``replay(bag, policy, out)`` reads every robot's ``<ns>/scan`` (``sensor_msgs/LaserScan``) and
+``<ns>/odom`` (``nav_msgs/Odometry``, poses in one frame shared by the team, e.g. from a
+localisation node), the goals from ``/goals`` (``geometry_msgs/PoseArray``, its first message)
+or the ``goals`` argument, and runs one ``PolicyRunner`` per robot every control period from
+the first scan on; it writes the commands as ``<ns>/cmd_vel`` (``geometry_msgs/Twist``) into a
+new bag of the same kind (a ``.bag`` file for ROS 1, a directory for ROS 2).
+
+``BagWriter`` writes these message types from numpy values (the tests record simulator
+episodes with it). numpy, onnxruntime and rosbags only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mrta.deploy.runner import LaserScan, PolicyRunner
+
+SCAN, ODOM, TWIST, POSES = ("sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist",
+                            "geometry_msgs/msg/PoseArray")
+
+
+def is_ros1(path: str | Path) -> bool:
+    """ROS 1 bags are ``.bag`` files; ROS 2 bags are directories."""
+    return str(path).endswith(".bag")
+
+
+def topic(ns: str, name: str) -> str:
+    return f"/{ns.strip('/')}/{name}" if ns.strip("/") else f"/{name}"
+
+
+class BagWriter:
+    """A new bag at ``path`` (refused if it exists) with typed writes from numpy values."""
+
+    def __init__(self, path: str | Path) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.path, self.ros1 = Path(path), is_ros1(path)
+        if self.path.exists():
+            raise FileExistsError(f"{self.path} exists: choose another output")
+        self.store = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
+        if self.ros1:
+            from rosbags.rosbag1 import Writer
+            self.writer = Writer(self.path)
+        else:
+            from rosbags.rosbag2 import Writer
+            self.writer = Writer(self.path, version=8)
+        self.connections: dict[str, object] = {}
+
+    def __enter__(self) -> BagWriter:
+        self.writer.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.writer.close()
+
+    def _t(self, name: str):
+        return self.store.types[name]
+
+    def _header(self, stamp_ns: int, frame: str):
+        time = self._t("builtin_interfaces/msg/Time")(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+        extra = {"seq": 0} if self.ros1 else {}
+        return self._t("std_msgs/msg/Header")(**extra, stamp=time, frame_id=frame)
+
+    def _pose(self, x: float, y: float, yaw: float):
+        P = self._t("geometry_msgs/msg/Pose")
+        return P(position=self._t("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
+                 orientation=self._t("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)))
+
+    def _vec(self, x: float, y: float, z: float):
+        return self._t("geometry_msgs/msg/Vector3")(x=float(x), y=float(y), z=float(z))
+
+    def write(self, name: str, msgtype: str, stamp_ns: int, msg) -> None:
+        if name not in self.connections:
+            self.connections[name] = self.writer.add_connection(name, msgtype, typestore=self.store)
+        data = self.store.serialize_ros1(msg, msgtype) if self.ros1 else self.store.serialize_cdr(msg, msgtype)
+        self.writer.write(self.connections[name], stamp_ns, data)
+
+    def scan(self, name: str, stamp_ns: int, scan: LaserScan, frame: str = "base_scan") -> None:
+        r = np.asarray(scan.ranges, np.float32)
+        msg = self._t(SCAN)(header=self._header(stamp_ns, frame), angle_min=float(scan.angle_min),
+                             angle_max=float(scan.angle_min + (len(r) - 1) * scan.angle_increment),
+                             angle_increment=float(scan.angle_increment), time_increment=0.0, scan_time=0.0,
+                             range_min=float(scan.range_min), range_max=float(scan.range_max), ranges=r,
+                             intensities=np.zeros(0, np.float32))
+        self.write(name, SCAN, stamp_ns, msg)
+
+    def odom(self, name: str, stamp_ns: int, x: float, y: float, yaw: float, frame: str = "map") -> None:
+        cov = np.zeros(36, np.float64)
+        pose = self._t("geometry_msgs/msg/PoseWithCovariance")(pose=self._pose(x, y, yaw), covariance=cov)
+        twist = self._t("geometry_msgs/msg/TwistWithCovariance")(
+            twist=self._t(TWIST)(linear=self._vec(0, 0, 0), angular=self._vec(0, 0, 0)), covariance=cov)
+        self.write(name, ODOM, stamp_ns, self._t(ODOM)(header=self._header(stamp_ns, frame),
+                                                       child_frame_id="base_footprint", pose=pose, twist=twist))
+
+    def twist(self, name: str, stamp_ns: int, linear: float, angular: float) -> None:
+        self.write(name, TWIST, stamp_ns, self._t(TWIST)(linear=self._vec(linear, 0, 0), angular=self._vec(0, 0, angular)))
+
+    def goals(self, name: str, stamp_ns: int, goals: np.ndarray, frame: str = "map") -> None:
+        poses = [self._pose(x, y, 0.0) for x, y in np.asarray(goals, np.float64).reshape(-1, 2)]
+        self.write(name, POSES, stamp_ns, self._t(POSES)(header=self._header(stamp_ns, frame), poses=poses))
+
+
+def yaw_of(q) -> float:
+    """Heading of a ``geometry_msgs/Quaternion`` (rotation about z)."""
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+@dataclass
+class Replayed:
+    """What ``replay`` did: control steps run and commands written per robot namespace."""
+
+    steps: int
+    commands: dict[str, int]
+
+
+def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list[str] | None = None,
+           goals: np.ndarray | None = None) -> Replayed:
+    """Run the policy over a recorded bag and write its commands to the new bag ``out``.
+
+    ``robots``: the namespaces in slot order (``None``: ``[""]``, the topics ``/scan`` and
+    ``/odom`` of one robot). A control step runs every ``episode.control_period`` from the
+    first scan of the first robot once every robot has a scan and a pose; each robot uses its
+    latest scan and every robot's latest pose at that time.
+    """
+    from rosbags.highlevel import AnyReader
+
+    robots = [""] if robots is None else list(robots)
+    runners = [PolicyRunner(policy, robot=i) for i in range(len(robots))]
+    period_ns = round(runners[0].dt * 1e9)
+    scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
+    odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}
+    scans: list[LaserScan | None] = [None] * len(robots)
+    poses = np.full((len(robots), 3), np.nan)
+    goal_xy = None if goals is None else np.asarray(goals, np.float64).reshape(-1, 2)
+    next_tick: int | None = None
+    steps, commands = 0, {ns: 0 for ns in robots}
+    path = Path(bag)
+    if not path.exists():
+        raise FileNotFoundError(f"bag {path}: no such file or directory")
+    with AnyReader([path]) as reader, BagWriter(out) as writer:
+        wanted = set(scan_topics) | set(odom_topics) | {"/goals"}
+        found = {c.topic for c in reader.connections}
+        missing = sorted((set(scan_topics) | set(odom_topics)) - found)
+        if missing:
+            raise ValueError(f"bag {path} has no topic {missing[0]} (topics: {sorted(found)})")
+        if goal_xy is None and "/goals" not in found:
+            raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
+        conns = [c for c in reader.connections if c.topic in wanted]
+
+        def tick(stamp: int) -> None:
+            nonlocal steps
+            for i, (ns, runner) in enumerate(zip(robots, runners, strict=True)):
+                step = runner.reset if steps == 0 else runner.act
+                v, w = step(scans[i], poses, goal_xy)
+                writer.twist(topic(ns, "cmd_vel"), stamp, v, w)
+                commands[ns] += 1
+            steps += 1
+
+        for conn, stamp, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            while next_tick is not None and stamp > next_tick and goal_xy is not None \
+                    and all(s is not None for s in scans) and not np.isnan(poses).any():
+                tick(next_tick)
+                next_tick += period_ns
+            if conn.topic == "/goals":
+                if goal_xy is None:
+                    goal_xy = np.array([[p.position.x, p.position.y] for p in msg.poses])
+            elif conn.topic in scan_topics:
+                scans[scan_topics[conn.topic]] = LaserScan(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
+                                                           msg.range_min, msg.range_max)
+                if next_tick is None and scan_topics[conn.topic] == 0:
+                    next_tick = stamp
+            else:
+                p = msg.pose.pose
+                poses[odom_topics[conn.topic]] = (p.position.x, p.position.y, yaw_of(p.orientation))
+        if next_tick is not None and all(s is not None for s in scans) and not np.isnan(poses).any() and goal_xy is not None:
+            tick(next_tick)
+    return Replayed(steps, commands)
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    bag: str = ""
+    """The recorded bag: a ROS 1 ``.bag`` file or a ROS 2 bag directory."""
+    policy: str = ""
+    """The exported actor (``scripts/export.py format=onnx``)."""
+    out: str = ""
+    """The new bag with the commands (same kind as ``bag``; never overwritten)."""
+    robots: tuple[str, ...] = ("",)
+    """Robot namespaces in slot order: ``[tb3_0, tb3_1]`` reads ``/tb3_0/scan``, ``/tb3_0/odom``, ...;
+    the default ``[""]`` is one robot on ``/scan`` and ``/odom``."""
+    goals: Any = None
+    """``[[x, y], ...]`` in the odometry frame; default: the first ``/goals`` PoseArray of the bag."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]]``"""
+    import sys
+
+    from mrta.config import ConfigError, build, cli_args
+    from mrta.train.config import parse_overrides
+
+    args = cli_args(argv, main.__doc__)
+    if args is None:
+        return 0
+    try:
+        cfg = build(ReplayConfig, parse_overrides(args))
+        for key in ("bag", "policy", "out"):
+            if not getattr(cfg, key):
+                raise ConfigError(f"{key}= is required")
+        if not Path(cfg.policy).is_file():
+            raise ConfigError(f"policy={cfg.policy}: no such file")
+        if Path(cfg.out).exists():
+            raise ConfigError(f"out={cfg.out} exists: choose another output")
+        if is_ros1(cfg.bag) != is_ros1(cfg.out):
+            raise ConfigError(f"out={cfg.out} must be the same kind of bag as bag={cfg.bag} (ROS 1: a .bag file)")
+        goals = None
+        if cfg.goals is not None:
+            goals = np.asarray(cfg.goals, dtype=np.float64) if isinstance(cfg.goals, list) else None
+            if goals is None or goals.ndim != 2 or goals.shape[1] != 2 or len(goals) == 0:
+                raise ConfigError(f"goals must be a list of [x, y] pairs, got {cfg.goals!r}")
+        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals)
+    except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
+        print(f"replay_bag: error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {cfg.out}: {done.steps} control steps, cmd_vel for {', '.join(topic(ns, 'cmd_vel') for ns in cfg.robots)}")
+    return 0
