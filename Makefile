@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test test-all lint bench train reproduce clean
+.PHONY: install test test-all lint bench train reproduce demo clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,11 @@ test-all: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check mrta tests benchmarks scripts
+
+# The shipped policy on 100 full-task episodes: demo/report.md, report.json, a trajectory PNG and
+# an episode GIF (scripts/demo.py; a second run replaces the previous demo output).
+demo: $(STAMP)
+	$(PY) scripts/demo.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_env.py

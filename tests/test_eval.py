@@ -1,6 +1,9 @@
 """Evaluation: metrics on hand-built episodes, baselines, reports, pictures, export, bad arguments."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +23,8 @@ from mrta.eval.metrics import (
     summarize,
 )
 from mrta.eval.runner import run_episodes
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def episode(*, success=True, claimed=(0, 1), arrival=(2.0, 3.0), collision_time=(np.nan, np.nan)):
@@ -320,3 +325,20 @@ def test_timeout_kinds_collision_breakdown_and_driving_direction():
     assert out["moving_obstacle"] == {"driving_into": 0, "struck": 1}
     assert out["static_obstacle"] == {"driving_into": 1, "struck": 0}
     assert out["robot"] == out["wall"] == {"driving_into": 0, "struck": 0}
+
+
+def test_demo_writes_the_report_and_pictures_and_replaces_its_own_output(tmp_path):
+    out = tmp_path / "demo"
+    cmd = [sys.executable, str(ROOT / "scripts" / "demo.py"), f"out={out}", "episodes=2"]
+    for run in range(2):
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert res.returncode == 0, res.stderr
+        assert {"report.md", "report.json", "episodes.jsonl", "trajectory_0.png", "episode.gif"} <= {p.name for p in out.iterdir()}
+        assert "| success_rate |" in res.stdout and f"files in {out}/" in res.stdout
+        assert ("replacing the previous demo output" in res.stdout) == (run == 1)
+    assert json.loads((out / "report.json").read_text())["episodes"] == 2
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("keep")
+    res = subprocess.run([*cmd[:2], f"out={other}", "episodes=2"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "not written by a demo" in res.stderr and (other / "notes.txt").read_text() == "keep"

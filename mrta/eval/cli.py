@@ -67,8 +67,8 @@ class EvalConfig:
     """Trajectory PNGs of the first episodes of arena 0."""
     gif_episodes: int = 1
     """Episodes of arena 0 animated into episode.gif (0: none)."""
-    compile: bool = True
-    """torch.compile the simulator (seconds once; worth it beyond a few hundred episodes)."""
+    compile: Literal["auto", True, False] = "auto"
+    """torch.compile the simulator: true, false or auto (sim.compile: compiled from 32 arenas on)."""
     progress_bar: bool = True
     """A tqdm bar over the episodes (on stderr)."""
 

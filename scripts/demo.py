@@ -1,0 +1,59 @@
+"""``make demo``: the shipped policy on 100 full-task episodes, with pictures.
+
+    python scripts/demo.py [out=demo] [episodes=100] [seed=12345]
+
+Writes ``<out>/report.md``, ``report.json``, ``episodes.jsonl``, ``trajectory_0.png`` and
+``episode.gif`` (``scripts/eval.py`` with the shipped ``pretrained/mrta_full_task.pt``) and
+prints the table. Running it again replaces the previous demo output (the directory is marked
+as one); a directory at ``out`` that a demo did not write is left alone (exit 2).
+"""
+
+import shutil
+import sys
+from pathlib import Path
+
+from mrta.config import ConfigError, cli_args
+from mrta.eval.cli import main as eval_main
+from mrta.train.config import parse_overrides
+
+ROOT = Path(__file__).resolve().parents[1]
+MARK = ".mrta-demo"
+
+
+def main(argv=None) -> int:
+    args = cli_args(argv, __doc__)
+    if args is None:
+        return 0
+    try:
+        opts = {"out": "demo", "episodes": 100, "seed": 12345, **parse_overrides(args)}
+        unknown = sorted(set(opts) - {"out", "episodes", "seed"})
+        if unknown:
+            raise ConfigError(f"unknown key {unknown[0]!r} (allowed: ['episodes', 'out', 'seed'])")
+        out = Path(str(opts["out"]))
+        if out.exists() and not (out / MARK).is_file():
+            raise ConfigError(f"out={out} exists and was not written by a demo: choose another out=")
+    except ConfigError as e:
+        print(f"demo: error: {e}", file=sys.stderr)
+        return 2
+    previous = out.with_name(out.name + ".previous")
+    shutil.rmtree(previous, ignore_errors=True)
+    if out.exists():
+        print(f"replacing the previous demo output in {out}/")
+        out.replace(previous)  # put back if this run fails
+    code = eval_main([f"checkpoint={ROOT / 'pretrained' / 'mrta_full_task.pt'}", f"episodes={opts['episodes']}",
+                      f"seed={opts['seed']}", f"out={out}", "plot_episodes=1", "gif_episodes=1", "progress_bar=false"])
+    if code != 0:
+        shutil.rmtree(out, ignore_errors=True)
+        if previous.exists():
+            previous.replace(out)
+        return code
+    (out / MARK).write_text("written by scripts/demo.py; the next demo run replaces this directory\n")
+    shutil.rmtree(previous, ignore_errors=True)
+    files = sorted(p.name for p in out.iterdir() if p.name != MARK)
+    print(f"demo: {opts['episodes']} full-task episodes (seed {opts['seed']}) of pretrained/mrta_full_task.pt; "
+          f"files in {out}/: {', '.join(files)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
