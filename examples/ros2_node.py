@@ -1,0 +1,83 @@
+"""The exported policy as a ROS 2 node on one robot of the team (needs a ROS 2 install with
+rclpy, sensor_msgs, nav_msgs and geometry_msgs; pip cannot install them).
+
+    python examples/ros2_node.py --policy pretrained/mrta_full_task_actor.onnx \
+        --robot 0 --team tb3_0 tb3_1 tb3_2 tb3_3
+
+Subscribes to this robot's ``/<ns>/scan``, every team-mate's ``/<ns>/odom`` (poses in one shared
+frame) and ``/goals`` (``geometry_msgs/PoseArray``); every control period (0.1 s) it publishes
+``/<ns>/cmd_vel``. All logic lives in ``mrta.deploy`` (``PolicyRunner``, ``yaw_of``), which the
+tests cover; this file only moves messages. The first command after ``/goals`` arrives starts
+the episode (``PolicyRunner.reset``); a new ``/goals`` message starts a new one.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, Twist
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan as LaserScanMsg
+
+from mrta.deploy import LaserScan, PolicyRunner
+from mrta.deploy.bags import topic, yaw_of
+
+
+class PolicyNode(Node):
+    def __init__(self, policy: str, robot: int, team: list[str]) -> None:
+        super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
+        self.runner = PolicyRunner(policy, robot=robot)
+        self.robot, self.team = robot, team
+        self.scan: LaserScan | None = None
+        self.poses = np.full((len(team), 3), np.nan)
+        self.goals: np.ndarray | None = None
+        self.started = False
+        self.create_subscription(LaserScanMsg, topic(team[robot], "scan"), self.on_scan, 10)
+        for i, ns in enumerate(team):
+            self.create_subscription(Odometry, topic(ns, "odom"), lambda m, i=i: self.on_odom(i, m), 10)
+        self.create_subscription(PoseArray, "/goals", self.on_goals, 10)
+        self.cmd = self.create_publisher(Twist, topic(team[robot], "cmd_vel"), 10)
+        self.create_timer(self.runner.dt, self.on_tick)
+
+    def on_scan(self, m: LaserScanMsg) -> None:
+        self.scan = LaserScan(np.asarray(m.ranges), m.angle_min, m.angle_increment, m.range_min, m.range_max)
+
+    def on_odom(self, i: int, m: Odometry) -> None:
+        p = m.pose.pose
+        self.poses[i] = (p.position.x, p.position.y, yaw_of(p.orientation))
+
+    def on_goals(self, m: PoseArray) -> None:
+        self.goals = np.array([[p.position.x, p.position.y] for p in m.poses])
+        self.started = False
+
+    def on_tick(self) -> None:
+        if self.scan is None or self.goals is None or np.isnan(self.poses).any():
+            return
+        step = self.runner.act if self.started else self.runner.reset
+        v, w = step(self.scan, self.poses, self.goals)
+        self.started = True
+        msg = Twist()
+        msg.linear.x, msg.angular.z = v, w
+        self.cmd.publish(msg)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", required=True, help="exported ONNX actor (scripts/export.py format=onnx)")
+    p.add_argument("--robot", type=int, default=0, help="this robot's slot in --team")
+    p.add_argument("--team", nargs="+", default=[""], help="robot namespaces in slot order")
+    a = p.parse_args()
+    rclpy.init()
+    node = PolicyNode(a.policy, a.robot, a.team)
+    try:
+        rclpy.spin(node)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""The README's usage snippets, run as a user would paste them (in a fresh directory that has
+the repository's ``pretrained/``)."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTIONS = ("## The environment in five lines", "## Use it from gymnasium, PettingZoo, TorchRL, a robot, a bag")
+
+
+def blocks(lang: str) -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    out = []
+    for title in SECTIONS:
+        assert title in text, title
+        body = text.split(title, 1)[1].split("\n## ", 1)[0]
+        out += re.findall(rf"```{lang}\n(.*?)```", body, flags=re.S)
+    return out
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    (tmp_path / "pretrained").symlink_to(ROOT / "pretrained")
+    return tmp_path
+
+
+@pytest.mark.parametrize("index", range(5))
+def test_readme_python_snippet_runs(workdir, index):
+    code = blocks("python")
+    assert len(code) == 5  # the environment, gymnasium, PettingZoo, TorchRL, the runner
+    res = subprocess.run([sys.executable, "-c", code[index]], cwd=workdir, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
+def test_readme_bag_command_runs(workdir):
+    from test_deploy import record, write_bag
+
+    (cmd,) = blocks("bash")
+    write_bag(workdir / "tb3_episode", record(seed=1, episodes=1)[0][:30], [f"tb3_{i}" for i in range(4)])
+    args = cmd.strip().split()
+    assert args[:2] == ["python", "scripts/replay_bag.py"]
+    res = subprocess.run([sys.executable, str(ROOT / args[1]), *args[2:]], cwd=workdir, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0 and "30 control steps" in res.stdout, res.stderr
+    assert (workdir / "tb3_commands").is_dir()
