@@ -12,11 +12,41 @@ import math
 import sys
 import types
 import typing
+from pathlib import Path
 from typing import Any, Literal
 
 
 class ConfigError(ValueError):
     """A configuration key is unknown, of the wrong type, or out of range."""
+
+
+def load_yaml(path: str | Path, what: str) -> dict[str, Any]:
+    """The mapping in the YAML file ``path`` (a ``what``: preset, scenario, curriculum), or a
+    ``ConfigError`` of one line naming the file and what is wrong: missing, a directory,
+    unreadable, not UTF-8, a syntax error (with its line and column), empty, or not a mapping."""
+    import yaml
+
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what} {path}: is a directory, not a YAML file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{what} {path}: cannot read it ({e})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ConfigError(f"{what} {path}: YAML syntax error{where}: {problem}") from None
+    if data is None:
+        raise ConfigError(f"{what} {path}: the file is empty (expected a mapping of keys)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what} {path}: expected a mapping of keys, got a {type(data).__name__}")
+    return data
 
 
 def to_dict(spec: Any) -> dict[str, Any]:

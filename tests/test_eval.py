@@ -191,12 +191,13 @@ def checkpoint(tmp_path_factory):
 
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_exported_actor_matches_the_torch_module(checkpoint, tmp_path, fmt):
-    from mrta.eval.export import INPUT_NAMES, example_inputs, load_model, robot_actor
+    from mrta.eval.export import INPUT_NAMES, example_inputs, robot_actor
     from mrta.eval.export import main as export_main
+    from mrta.train.evaluate import load_model
 
     out = tmp_path / f"actor.{fmt}"
     assert export_main([f"checkpoint={checkpoint}", f"format={fmt}", f"out={out}"]) == 0
-    actor = robot_actor(load_model(checkpoint))
+    actor = robot_actor(load_model(checkpoint)[0])
     for seed in range(3):
         torch.manual_seed(seed)
         x = example_inputs(actor.encoder.shapes, (1,))
@@ -216,11 +217,11 @@ def test_exported_actor_matches_the_torch_module(checkpoint, tmp_path, fmt):
 def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from mrta.eval.export import load_model, robot_actor
-    from mrta.train.evaluate import load_policy
+    from mrta.eval.export import robot_actor
+    from mrta.train.evaluate import load_model, load_policy
 
     policy, cfg, _ = load_policy(checkpoint)
-    actor = robot_actor(load_model(checkpoint))
+    actor = robot_actor(load_model(checkpoint)[0])
     env = make_env(cfg.env.scenario, num_envs=3, **cfg.env.overrides)
     td = env.reset()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

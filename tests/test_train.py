@@ -189,7 +189,7 @@ def test_atomic_save_survives_sigkill_mid_write(tmp_path):
     time.sleep(4.0)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    state = load(target)  # either the old or a complete new file
+    state = load(target, required=())  # either the old or a complete new file
     assert state["x"].numel() in (3, 60_000_000)
 
 
@@ -198,7 +198,7 @@ def test_checkpoint_manager_keeps_the_last_k(tmp_path):
     for f in (100, 200, 300):
         m.save({"f": torch.tensor(f)}, f, periodic=True, best=f == 200)
     assert [p.name for p in m.periodic()] == ["ckpt_000000000200.pt", "ckpt_000000000300.pt"]
-    assert load(m.latest())["f"] == 300 and load(tmp_path / "best.pt")["f"] == 200
+    assert load(m.latest(), required=())["f"] == 300 and load(tmp_path / "best.pt", required=())["f"] == 200
 
 
 def test_presets_spell_out_every_key():

@@ -14,9 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
-from mrta.config import ConfigError, build
+from mrta.config import ConfigError, build, load_yaml
 
 CURRICULUM_DIR = Path(__file__).resolve().parents[2] / "configs" / "curriculum"
 
@@ -87,11 +85,10 @@ def load_curriculum(source: str | Path | dict[str, Any], base: Any = None) -> Cu
         data = source
     else:
         path = Path(source) if str(source).endswith((".yaml", ".yml")) else CURRICULUM_DIR / f"{source}.yaml"
-        if not path.is_file():
+        if not path.exists():
             known = sorted(p.stem for p in CURRICULUM_DIR.glob("*.yaml"))
             raise ConfigError(f"curriculum {str(source)!r}: no file {path} (shipped: {known})")
-        with open(path) as f:
-            data = yaml.safe_load(f) or {}
+        data = load_yaml(path, "curriculum")
     if not isinstance(data, dict):
         raise ConfigError(f"curriculum must be a mapping with a 'stages' list, got {type(data).__name__}")
     if not data.get("stages"):

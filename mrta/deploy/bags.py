@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mrta.deploy.runner import LaserScan, PolicyRunner
+from mrta.deploy.runner import LaserScan, PolicyRunner, open_actor
 
 SCAN, ODOM, TWIST, POSES = ("sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist",
                             "geometry_msgs/msg/PoseArray")
@@ -144,6 +144,11 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
     path = Path(bag)
     if not path.exists():
         raise FileNotFoundError(f"bag {path}: no such file or directory")
+    try:
+        with AnyReader([path]):
+            pass
+    except Exception as e:  # noqa: BLE001 - rosbags' reader errors share no base class
+        raise ValueError(f"bag {path}: not a readable ROS 1 or ROS 2 bag ({str(e).splitlines()[0][:200]})") from None
     with AnyReader([path]) as reader, BagWriter(out) as writer:
         wanted = set(scan_topics) | set(odom_topics) | {"/goals"}
         found = {c.topic for c in reader.connections}
@@ -215,8 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         for key in ("bag", "policy", "out"):
             if not getattr(cfg, key):
                 raise ConfigError(f"{key}= is required")
-        if not Path(cfg.policy).is_file():
-            raise ConfigError(f"policy={cfg.policy}: no such file")
+        open_actor(cfg.policy)  # a missing, foreign or unreadable actor is named before anything is read
         if Path(cfg.out).exists():
             raise ConfigError(f"out={cfg.out} exists: choose another output")
         if is_ros1(cfg.bag) != is_ros1(cfg.out):

@@ -57,6 +57,31 @@ def read_scenario(session) -> dict[str, Any]:
     return json.loads(raw)
 
 
+ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed")
+"""The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export.INPUT_NAMES``)."""
+
+
+def open_actor(path: str | Path):
+    """An ``onnxruntime.InferenceSession`` of an exported actor, or one line saying why not:
+    ``FileNotFoundError``, or ``ValueError`` for a directory, a file onnxruntime cannot parse,
+    or an ONNX model with other inputs."""
+    import onnxruntime
+
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"policy {path}: is a directory, not an ONNX file")
+    if not path.is_file():
+        raise FileNotFoundError(f"policy {path}: no such file")
+    try:
+        session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind exception types
+        raise ValueError(f"policy {path}: not an ONNX model onnxruntime can load ({str(e).splitlines()[0][:200]})") from None
+    names = tuple(i.name for i in session.get_inputs())
+    if names != ACTOR_INPUTS:
+        raise ValueError(f"policy {path}: not an mrta actor (inputs {list(names)}, expected {list(ACTOR_INPUTS)})")
+    return session
+
+
 class ScanResampler:
     """A scan of any beam count and angle convention to the policy's beams (nearest reading by
     angle, then min-pooled to its bins), with ROS range conventions mapped to the simulator's:
@@ -104,9 +129,7 @@ class PolicyRunner:
     """
 
     def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None) -> None:
-        import onnxruntime
-
-        self.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
         H, _, G = shapes["goals"][-3:]

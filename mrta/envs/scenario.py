@@ -13,9 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
-from mrta.config import ConfigError, build, merge, nest, to_dict
+from mrta.config import ConfigError, build, load_yaml, merge, nest, to_dict
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 
@@ -275,11 +273,13 @@ def load_scenario(scenario: str | Path | dict[str, Any] | ScenarioSpec, **overri
         path = Path(scenario)
         if path.suffix not in (".yaml", ".yml"):
             path = SCENARIO_DIR / f"{scenario}.yaml"
-        if not path.is_file():
+        if not path.exists():
             known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
             raise ScenarioError(f"unknown scenario {str(scenario)!r}: no file {path} (shipped: {known})")
-        with open(path) as f:
-            base = yaml.safe_load(f) or {}
+        try:
+            base = load_yaml(path, "scenario")
+        except ConfigError as e:
+            raise ScenarioError(str(e)) from None
         base.setdefault("name", path.stem)
     return from_dict(merge(base, nest(overrides), replace=("terms",)))
 

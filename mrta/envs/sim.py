@@ -73,7 +73,7 @@ class _CompiledOrEager:
         return self.fn(*args, **kwargs)
 
 
-class SpawnError(RuntimeError):
+class SpawnError(ScenarioError):
     """The arena is too crowded to place every entity with its clearances."""
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,8 +90,9 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
     if cfg.policy == "checkpoint":
         if not cfg.checkpoint:
             raise ConfigError("policy=checkpoint needs checkpoint=PATH (or policy=orca|hl|hrvo|hungarian|greedy|random)")
-        if not Path(cfg.checkpoint).is_file():
-            raise ConfigError(f"checkpoint={cfg.checkpoint}: no such file")
+        from mrta.train.checkpoint import load
+
+        load(cfg.checkpoint)  # CheckpointError: missing, a directory, truncated, foreign, holding code
     if cfg.plot_episodes < 0 or cfg.gif_episodes < 0:
         raise ConfigError("plot_episodes and gif_episodes must be >= 0")
     if cfg.navground and cfg.policy not in BEHAVIORS:
@@ -270,12 +272,28 @@ def main(argv: list[str] | None = None) -> int:
     args = cli_args(argv, __doc__)
     if args is None:
         return 0
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = signal.signal(signal.SIGTERM, interrupted)
+    cfg = None
     try:
         cfg = load_eval_config(args)
         report = evaluate(cfg)  # refuses an existing report before it builds anything
     except (ConfigError, FileExistsError, FileNotFoundError, ValueError) as e:
         print(f"eval: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # disk full, read-only: report.json is written last, so none claims to be complete
+        print(f"eval: error: could not write the report ({e.strerror or e}): no report.json written", file=sys.stderr)
+        return 4
+    except KeyboardInterrupt:
+        if cfg is not None:
+            for tmp in out_dir(cfg).glob("*.tmp"):
+                tmp.unlink(missing_ok=True)
+        print("eval: interrupted: no report.json written", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(markdown(report))
     print(f"written to {out_dir(cfg)}")
     return 0

@@ -88,8 +88,13 @@ class ExportConfig:
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy was
     trained for as ``mrta.scenario`` metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
+    from mrta.envs import load_scenario
+    from mrta.train.evaluate import load_model
+
     out = Path(out)
-    actor = inference_actor(load_model(checkpoint))
+    model, cfg, _ = load_model(checkpoint)
+    actor = inference_actor(model)
+    scenario = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     inputs = example_inputs(actor.encoder.shapes, (1,))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -99,7 +104,7 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     else:
         torch.onnx.export(actor, inputs, str(tmp), input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
                           dynamo=True, external_data=False)
-        add_metadata(tmp, {"mrta.scenario": json.dumps(dataclasses.asdict(trained_scenario(checkpoint))),
+        add_metadata(tmp, {"mrta.scenario": json.dumps(dataclasses.asdict(scenario)),
                            "mrta.action_bins": str(ACTION_BINS)})
     tmp.replace(out)
     return out
@@ -116,30 +121,6 @@ def add_metadata(path: Path, entries: dict[str, str]) -> None:
     onnx.save(model, str(path))
 
 
-def trained_scenario(checkpoint: str | Path):
-    """The ``ScenarioSpec`` of the task a checkpoint was trained for (``env.scenario`` with
-    ``env.overrides``)."""
-    from mrta.envs import load_scenario
-    from mrta.train.checkpoint import load
-    from mrta.train.config import TrainConfig
-
-    cfg = build(TrainConfig, load(checkpoint)["config"])
-    return load_scenario(cfg.env.scenario, **cfg.env.overrides)
-
-
-def load_model(checkpoint: str | Path):
-    """The actor-critic stored in a training checkpoint, in eval mode."""
-    from mrta.models import make_actor_critic
-    from mrta.train.checkpoint import load
-    from mrta.train.config import TrainConfig
-
-    state = load(checkpoint)
-    cfg = build(TrainConfig, state["config"])
-    model = make_actor_critic(ObservationShapes(**state["observation_shapes"]), preset=cfg.model.preset)
-    model.load_state_dict(state["model"])
-    return model.eval()
-
-
 def main(argv: list[str] | None = None) -> int:
     from mrta.train.config import parse_overrides
 
@@ -148,14 +129,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         cfg = build(ExportConfig, parse_overrides(args))
-        if not cfg.checkpoint or not Path(cfg.checkpoint).is_file():
-            raise ConfigError(f"checkpoint={cfg.checkpoint!r}: no such file")
+        if not cfg.checkpoint:
+            raise ConfigError("checkpoint=PATH is required")
         if not cfg.out:
             raise ConfigError("out=FILE is required")
         if Path(cfg.out).exists():
             raise ConfigError(f"out={cfg.out} exists: choose another file")
         path = export(cfg.checkpoint, cfg.format, cfg.out)
-    except (ConfigError, FileNotFoundError) as e:
+    except (ConfigError, FileNotFoundError) as e:  # CheckpointError is a ConfigError
         print(f"export: error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {path}")

@@ -9,12 +9,16 @@ plain containers only.
 from __future__ import annotations
 
 import os
+import pickle
 import re
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from mrta.config import ConfigError
 
 _PERIODIC = re.compile(r"^ckpt_(\d{12})\.pt$")
 
@@ -36,12 +40,55 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
     return path
 
 
-def load(path: str | Path) -> dict[str, Any]:
-    """A checkpoint written by ``CheckpointManager``, tensors on the CPU."""
+class CheckpointError(ConfigError):
+    """A checkpoint file that cannot be used: missing, unreadable, not an mrta checkpoint,
+    holding code, or of a different network. One line naming the file."""
+
+
+REQUIRED = ("model", "config", "observation_shapes", "counters")
+"""Entries every checkpoint ``Trainer.state`` writes has."""
+
+
+def load(path: str | Path, required: tuple[str, ...] = REQUIRED) -> dict[str, Any]:
+    """A checkpoint written by ``CheckpointManager``, tensors on the CPU; ``CheckpointError``
+    for anything else (a truncated or foreign file, random bytes, a pickle that would run code:
+    ``weights_only=True`` refuses it before anything runs)."""
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"checkpoint {path}: is a directory, not a checkpoint file")
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    return torch.load(path, map_location="cpu", weights_only=True)
+        raise CheckpointError(f"checkpoint {path}: no such file")
+    try:
+        with warnings.catch_warnings():  # a foreign pickle's protocol warning would only add noise to the error
+            warnings.simplefilter("ignore", UserWarning)
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        first = str(e).strip().splitlines()[0]
+        if "Weights only load failed" in first or "GLOBAL" in str(e):
+            raise CheckpointError(f"checkpoint {path}: refused: it holds Python objects beyond tensors and plain "
+                                  f"containers (loading them could run code)") from None
+        raise CheckpointError(f"checkpoint {path}: not a torch checkpoint ({first})") from None
+    except (RuntimeError, EOFError, OSError, ValueError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint {path}: unreadable, truncated or not a torch checkpoint ({first})") from None
+    missing = [k for k in required if not isinstance(state, dict) or k not in state]
+    if not isinstance(state, dict):
+        raise CheckpointError(f"checkpoint {path}: not an mrta training checkpoint (a {type(state).__name__})")
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: not an mrta training checkpoint (no {missing[0]!r} entry)")
+    return state
+
+
+def restore(module: torch.nn.Module, weights: dict[str, Any], path: str | Path) -> None:
+    """``module.load_state_dict(weights)``, or ``CheckpointError`` naming the first parameter
+    that differs when the checkpoint holds another network (model preset or observation size)."""
+    try:
+        module.load_state_dict(weights)
+    except RuntimeError as e:
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+        detail = lines[1] if len(lines) > 1 else lines[0]
+        raise CheckpointError(f"checkpoint {path}: its network does not match this configuration "
+                              f"(another model.preset or observation size?): {detail[:300]}") from None
 
 
 class CheckpointManager:
@@ -67,10 +114,49 @@ class CheckpointManager:
         return periodic[-1] if periodic else None
 
     def save(self, state: dict[str, Any], frames: int, *, periodic: bool, best: bool) -> None:
-        atomic_save(state, self.dir / "last.pt")
+        """``last.pt``, and the periodic and best checkpoints when asked; ``CheckpointWriteError``
+        when the disk refuses a write (full, read-only), with every earlier file intact."""
+        targets = ["last.pt", *([f"ckpt_{frames:012d}.pt"] if periodic else []), *(["best.pt"] if best else [])]
+        for name in targets:
+            try:
+                atomic_save(state, self.dir / name)
+            except OSError as e:
+                raise CheckpointWriteError(
+                    f"could not write checkpoint {self.dir / name} ({e.strerror or e}); the checkpoints already "
+                    f"in {self.dir} are intact") from None
         if periodic:
-            atomic_save(state, self.dir / f"ckpt_{frames:012d}.pt")
             for old in self.periodic()[: -self.keep_last]:
                 old.unlink(missing_ok=True)
-        if best:
-            atomic_save(state, self.dir / "best.pt")
+
+
+class CheckpointWriteError(OSError):
+    """Writing a checkpoint failed (disk full, read-only file system); nothing was replaced."""
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``<run_dir>/.lock`` for as long as this process runs the
+    directory: a second training process on it is refused. The kernel drops the lock when its
+    process ends, however it ends (SIGKILL included), so a dead run never leaves it stuck; the
+    file keeps the holder's pid for the message."""
+
+    def __init__(self, run_dir: str | Path) -> None:
+        import fcntl
+
+        self.path = Path(run_dir) / ".lock"
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(self.fd, 64).decode(errors="replace").strip() or "?"
+            os.close(self.fd)
+            self.fd = None
+            raise FileExistsError(f"run directory {self.path.parent} is in use by another training process "
+                                  f"(pid {holder}): wait for it to end or stop it, or choose another exp_name") from None
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, f"{os.getpid()}\n".encode())
+
+    def release(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)  # closing the descriptor releases the flock
+            self.fd = None

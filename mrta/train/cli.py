@@ -12,21 +12,25 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
         return 0
+    from mrta.train.checkpoint import CheckpointWriteError
     from mrta.train.config import load_train_config
     from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
 
     try:
         cfg = load_train_config(args)
         run_dir, resume_from = prepare_run_dir(cfg)
+        trainer = Trainer(cfg, run_dir, resume_from=resume_from)
     except (ConfigError, FileExistsError, FileNotFoundError) as e:
         print(f"mrta-train: error: {e}", file=sys.stderr)
         return 2
     try:
-        trainer = Trainer(cfg, run_dir, resume_from=resume_from)
         counters = trainer.run()
     except TrainingDiverged as e:
         print(f"mrta-train: stopped: {e}", file=sys.stderr)
         return 3
+    except CheckpointWriteError as e:
+        print(f"mrta-train: stopped: {e}", file=sys.stderr)
+        return 4
     if trainer.stop_requested:
         print(f"stopped by {trainer.stop_requested} at {counters.frames} frames; continue with "
               f"exp_name={cfg.exp_name} resume=auto (run in {run_dir})")

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import yaml
 
-from mrta.config import ConfigError, build, merge, nest, to_dict
+from mrta.config import ConfigError, build, load_yaml, merge, nest, to_dict
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 
@@ -242,11 +242,10 @@ def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
     flat = parse_overrides(args) if isinstance(args, list) else dict(args)
     preset = flat.pop("preset", "default")
     path = Path(preset) if str(preset).endswith((".yaml", ".yml")) else TRAIN_DIR / f"{preset}.yaml"
-    if not path.is_file():
+    if not path.exists():
         known = sorted(p.stem for p in TRAIN_DIR.glob("*.yaml"))
         raise ConfigError(f"preset {preset!r}: no file {path} (shipped: {known})")
-    with open(path) as f:
-        base = yaml.safe_load(f) or {}
+    base = load_yaml(path, "preset")
     data = merge(base, nest(flat))
     return validate(build(TrainConfig, data))
 

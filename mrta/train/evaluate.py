@@ -21,18 +21,27 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from mrta.collectors import EnvFactory
 from mrta.config import ConfigError, build
 from mrta.models import ObservationShapes, make_actor_critic
-from mrta.train.checkpoint import load
+from mrta.train.checkpoint import CheckpointError, load, restore
 from mrta.train.config import TrainConfig, parse_overrides
+
+
+def load_model(checkpoint: str | Path):
+    """The actor-critic (in eval mode), training config and observation shapes stored in a
+    checkpoint; ``CheckpointError`` for a file that is not one."""
+    state = load(checkpoint)
+    try:
+        cfg = build(TrainConfig, state["config"])
+        shapes = ObservationShapes(**state["observation_shapes"])
+    except (ConfigError, TypeError) as e:
+        raise CheckpointError(f"checkpoint {checkpoint}: its stored configuration is not valid here ({e})") from None
+    model = make_actor_critic(shapes, preset=cfg.model.preset)
+    restore(model, state["model"], checkpoint)
+    return model.eval(), cfg, shapes
 
 
 def load_policy(checkpoint: str | Path):
     """The policy operator, training config and observation shapes stored in a checkpoint."""
-    state = load(checkpoint)
-    cfg = build(TrainConfig, state["config"])
-    shapes = ObservationShapes(**state["observation_shapes"])
-    model = make_actor_critic(shapes, preset=cfg.model.preset)
-    model.load_state_dict(state["model"])
-    model.eval()
+    model, cfg, shapes = load_model(checkpoint)
     return model.get_policy_operator(), cfg, shapes
 
 

@@ -33,7 +33,7 @@ from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculu
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
-from mrta.train.checkpoint import CheckpointManager, load
+from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, config_to_yaml, env_overrides
 from mrta.train.logging import MetricLogger
 from mrta.train.losses import AGENT_KEYS, make_loss
@@ -104,6 +104,7 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
         set_composite_lp_aggregate(False).set()
         self.cfg, self.run_dir = cfg, run_dir
+        self.lock = RunLock(run_dir)  # one writer per run directory, released by run() or close()
         self.callbacks = list(callbacks)
         self.device = torch.device(cfg.device)
         self._seed(cfg.seed)
@@ -135,7 +136,7 @@ class Trainer:
             spec = load_scenario(cfg.env.scenario, **self.env_overrides)
             self.scheduler = CurriculumScheduler(load_curriculum(cfg.curriculum, spec))
         if resume_from is not None:
-            self.load_state(load(resume_from))
+            self.load_state(load(resume_from), source=resume_from)
         self.env_factory = EnvFactory(
             cfg.env.scenario, self.env_overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
             stage=self.scheduler.stage_kwargs() if self.scheduler else None,
@@ -175,8 +176,9 @@ class Trainer:
             "observation_shapes": dict(self.shapes.__dict__),
         }
 
-    def load_state(self, state: dict[str, Any]) -> None:
-        self.model.load_state_dict(state["model"])
+    def load_state(self, state: dict[str, Any], source: str | Path = "state") -> None:
+        """Continue from ``state`` (``self.state()`` of a checkpoint ``source``)."""
+        restore(self.model, state["model"], source)
         self.optim.load_state_dict(state["optimizer"])
         self.sched.load_state_dict(state["scheduler"])
         self.loss.load_state_dict(state["loss"])
@@ -406,6 +408,7 @@ class Trainer:
             if self._validation_env is not None:
                 self._validation_env.close()
             self.logger.close()
+            self.lock.release()
         return self.counters
 
 
@@ -426,8 +429,7 @@ def prepare_run_dir(cfg: TrainConfig) -> tuple[Path, Path | None]:
             raise FileNotFoundError(f"resume=auto: no checkpoint under {run_dir / 'checkpoints'}")
         return run_dir, latest
     path = Path(cfg.resume)
-    if not path.is_file():
-        raise FileNotFoundError(f"resume={cfg.resume}: no such checkpoint")
+    load(path)  # CheckpointError for a missing file, a directory or a file that is not a checkpoint
     run_dir.mkdir(parents=True, exist_ok=True)
     return run_dir, path
 
