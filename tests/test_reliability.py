@@ -294,3 +294,20 @@ def test_fuzzed_curricula_are_accepted_or_rejected_with_a_config_error(data):
         load_curriculum(data, load_scenario("full", sim={"compile": False}))
     except ConfigError as e:
         assert str(e).strip() and "\n" not in str(e)
+
+
+# -- soak ------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_memory_is_flat_over_a_million_training_steps():
+    """The default preset on the full task for 10^6 environment steps (about 60 iterations).
+    Bound: one leaked rollout batch per iteration (16,384 steps x 4 robots, observation and
+    next observation, ~5 KB per agent-step at one frame) would grow RSS by ~300 MB per
+    iteration; a fitted growth below 100 MB over the ~55 iterations after warm-up rules out any
+    per-iteration leak above ~2 MB. benchmarks/RESULTS.md has the 10^7-step run."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_soak import soak
+
+    s = soak(1_000_000, ["collector.threads_per_worker=1"], warmup=5)
+    growth = s.slope_mb_per_million * (s.frames[-1] - s.frames[5]) / 1e6
+    assert abs(growth) < 100, (s.rss[5], s.rss[-1], growth)
+    assert max(s.fds[5:]) - s.fds[5] <= 4  # no descriptor leak (a few for the logger's files)
