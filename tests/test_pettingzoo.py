@@ -61,3 +61,15 @@ def test_torchrl_pettingzoo_wrapper_passes_check_env_specs():
     check_env_specs(env, seed=0)
     td = env.rollout(30, break_when_any_done=False)  # through at least one episode end and reset
     assert td["next", "robot", "reward"].shape == (30, 4, 1)
+
+
+def test_render_returns_an_rgb_frame():
+    env = MultiRobotParallelEnv("full", render_mode="rgb_array")
+    env.reset(seed=1)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert MultiRobotParallelEnv("full").render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        MultiRobotParallelEnv("full", render_mode="human")
+    with pytest.raises(TypeError, match="unexpected keyword argument 'bogus'"):
+        MultiRobotParallelEnv("full", bogus=1)
