@@ -166,6 +166,22 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
     raise TypeError(f"unsupported field type {tp} for {key}")  # a bug in this module
 
 
+def parse_overrides(args: list[str]) -> dict[str, Any]:
+    import yaml
+
+    """``["a.b=1", "c=x"]`` to ``{"a.b": 1, "c": "x"}``; values are YAML scalars or lists."""
+    out: dict[str, Any] = {}
+    for arg in args:
+        key, eq, raw = arg.partition("=")
+        if not eq or not key:
+            raise ConfigError(f"argument {arg!r} is not key=value")
+        try:
+            out[key] = yaml.safe_load(raw) if raw else ""
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
+    return out
+
+
 def cli_args(argv: list[str] | None, doc: str | None) -> list[str] | None:
     """The ``key=value`` arguments of a command (``sys.argv[1:]`` unless ``argv`` is given), or
     ``None`` once ``doc`` has been printed for ``-h`` / ``--help``."""

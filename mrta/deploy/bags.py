@@ -209,8 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]]``"""
     import sys
 
-    from mrta.config import ConfigError, build, cli_args
-    from mrta.train.config import parse_overrides
+    from mrta.config import ConfigError, build, cli_args, parse_overrides
 
     args = cli_args(argv, main.__doc__)
     if args is None:

@@ -21,11 +21,11 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from mrta.envs.backends import make_world
 from mrta.envs.observation import Observer
 from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
-from mrta.envs.sim import make_world
 
 ACTION_BINS = 17
 ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))

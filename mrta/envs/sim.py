@@ -594,12 +594,3 @@ class World:
             self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel], ract,
             self.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
         )
-
-
-def make_world(spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> World:
-    """The world for ``spec.sim.backend``: the batched tensor ``World`` or the pymunk one."""
-    if spec.sim.backend == "pymunk":
-        from mrta.envs.pymunk_world import PymunkWorld
-
-        return PymunkWorld(spec, num_envs, device)
-    return World(spec, num_envs, device)

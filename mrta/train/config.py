@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import yaml
 
-from mrta.config import ConfigError, build, load_yaml, merge, nest, to_dict
+from mrta.config import ConfigError, build, load_yaml, merge, nest, parse_overrides, to_dict
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 
@@ -221,20 +221,6 @@ def env_overrides(cfg: TrainConfig) -> dict[str, Any]:
 
     base = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     return merge(dict(cfg.env.overrides), slot_overrides(load_curriculum(cfg.curriculum), base))
-
-
-def parse_overrides(args: list[str]) -> dict[str, Any]:
-    """``["a.b=1", "c=x"]`` to ``{"a.b": 1, "c": "x"}``; values are YAML scalars or lists."""
-    out: dict[str, Any] = {}
-    for arg in args:
-        key, eq, raw = arg.partition("=")
-        if not eq or not key:
-            raise ConfigError(f"argument {arg!r} is not key=value")
-        try:
-            out[key] = yaml.safe_load(raw) if raw else ""
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
-    return out
 
 
 def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
