@@ -95,8 +95,9 @@ def bad_checkpoints(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     (tmp_path / "truncated.pt").write_bytes(good[: len(good) // 2])
     (tmp_path / "random.pt").write_bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8).tobytes())
     marker = tmp_path / "pwned"
-    with open(tmp_path / "code.pt", "wb") as f:
-        pickle.dump({"model": _Boom(str(marker))}, f)
+    for protocol in (2, 4):
+        with open(tmp_path / f"code{protocol}.pt", "wb") as f:
+            pickle.dump({"model": _Boom(str(marker))}, f, protocol=protocol)
     torch.save({"weights": torch.zeros(3)}, tmp_path / "foreign.pt")
     state = load(SHIPPED)
     state["config"]["model"]["preset"] = "paper"  # these weights are the default network's
@@ -105,7 +106,8 @@ def bad_checkpoints(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     return {
         "truncated": (tmp_path / "truncated.pt", "unreadable, truncated or not a torch checkpoint"),
         "random": (tmp_path / "random.pt", "checkpoint"),
-        "code": (tmp_path / "code.pt", "refused: it holds Python objects"),
+        "code": (tmp_path / "code2.pt", "refused: it holds Python objects"),
+        "code_protocol4": (tmp_path / "code4.pt", "not a torch checkpoint"),
         "foreign": (tmp_path / "foreign.pt", "not an mrta training checkpoint (no 'model' entry)"),
         "other_size": (tmp_path / "other_size.pt", "its network does not match"),
         "folder": (tmp_path / "folder.pt", "is a directory"),

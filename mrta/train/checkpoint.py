@@ -63,11 +63,13 @@ def load(path: str | Path, required: tuple[str, ...] = REQUIRED) -> dict[str, An
             warnings.simplefilter("ignore", UserWarning)
             state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        first = str(e).strip().splitlines()[0]
-        if "Weights only load failed" in first or "GLOBAL" in str(e):
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+        why = next((ln for ln in lines if ln.startswith(("Unsupported global", "Unsupported operand", "Trying to"))), lines[-1])
+        if "GLOBAL" in why or why.startswith("Unsupported global"):
             raise CheckpointError(f"checkpoint {path}: refused: it holds Python objects beyond tensors and plain "
-                                  f"containers (loading them could run code)") from None
-        raise CheckpointError(f"checkpoint {path}: not a torch checkpoint ({first})") from None
+                                  f"containers, which loading would have to run ({why[:120]})") from None
+        raise CheckpointError(f"checkpoint {path}: not a torch checkpoint (the weights-only unpickler stopped: "
+                              f"{why[:120]})") from None
     except (RuntimeError, EOFError, OSError, ValueError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"checkpoint {path}: unreadable, truncated or not a torch checkpoint ({first})") from None
