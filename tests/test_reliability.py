@@ -131,6 +131,8 @@ def test_bad_checkpoints_are_refused_with_one_line_and_nothing_runs(tmp_path, ca
         assert not (out / "report.json").exists() and not Path(f"{out}.onnx").exists()
         if command == "resume" and name != "other_size":
             assert not out.exists(), name
+        if command == "resume" and name == "other_size":
+            RunLock(out / "r").release()  # the failed trainer gave its lock back
     assert not (tmp_path / "pwned").exists()  # the pickle's code never ran
 
 

@@ -104,7 +104,15 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
         set_composite_lp_aggregate(False).set()
         self.cfg, self.run_dir = cfg, run_dir
-        self.lock = RunLock(run_dir)  # one writer per run directory, released by run() or close()
+        self.lock = RunLock(run_dir)  # one writer per run directory, released when run() ends
+        try:
+            self._setup(cfg, resume_from, callbacks)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _setup(self, cfg: TrainConfig, resume_from: Path | None, callbacks) -> None:
+        """Everything but the lock: model, loss, optimizer, curriculum, collector, logger."""
         self.callbacks = list(callbacks)
         self.device = torch.device(cfg.device)
         self._seed(cfg.seed)
@@ -127,7 +135,7 @@ class Trainer:
         self.sched = torch.optim.lr_scheduler.LambdaLR(self.optim, lambda s: decay ** (s / steps))
         self.counters = Counters()
         self.recent: deque[float] = deque(maxlen=self.BEST_WINDOW)  # success of the last episodes
-        self.ckpt = CheckpointManager(run_dir / "checkpoints", cfg.checkpoint.keep_last)
+        self.ckpt = CheckpointManager(self.run_dir / "checkpoints", cfg.checkpoint.keep_last)
         self.curriculum_state: dict[str, Any] | None = None
         self.stop_requested: str | None = None
         """The signal that asked the run to stop (it then checkpoints and returns)."""
@@ -151,7 +159,7 @@ class Trainer:
             threads_per_worker=cfg.collector.threads_per_worker,
         )
         self._validation_env = None
-        self.logger = MetricLogger(cfg, run_dir)
+        self.logger = MetricLogger(cfg, self.run_dir)
         if self.compute_dtype != torch.float32:
             self.logger.message(f"model.precision={cfg.model.precision}: encoder and trunk compute in {self.compute_dtype}")
 
