@@ -343,3 +343,19 @@ def test_demo_writes_the_report_and_pictures_and_replaces_its_own_output(tmp_pat
     (other / "notes.txt").write_text("keep")
     res = subprocess.run([*cmd[:2], f"out={other}", "episodes=2"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "not written by a demo" in res.stderr and (other / "notes.txt").read_text() == "keep"
+
+
+def test_quick_evaluation_is_the_harness_on_the_same_episodes(tmp_path, capsys):
+    """``python -m mrta.train.evaluate`` and ``scripts/eval.py`` share the episode loop: the same
+    checkpoint and seed give the same outcomes."""
+    from mrta.train.evaluate import main as quick_main
+
+    ckpt = ROOT / "pretrained" / "mrta_full_task.pt"
+    assert quick_main([f"checkpoint={ckpt}", "episodes=4", "num_envs=2", "seed=8"]) == 0
+    quick = json.loads(capsys.readouterr().out)
+    out = tmp_path / "full"
+    assert eval_main([f"checkpoint={ckpt}", "episodes=4", "num_envs=2", "seed=8", "compile=false", "plot_episodes=0",
+                      "gif_episodes=0", f"out={out}", "progress_bar=false"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    for key in ("success_rate", "collision_rate", "timeout_rate", "makespan_mean"):
+        assert quick[key] == report[key], key

@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 from mrta.config import ConfigError, build, cli_args, merge, nest, to_dict
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
+from mrta.eval.runner import PROTOCOLS
 from mrta.train.config import parse_overrides
 
 
@@ -74,10 +75,6 @@ class EvalConfig:
     """A tqdm bar over the episodes (on stderr)."""
 
 
-PROTOCOLS = {
-    "independent": {"goals": {"resample": "every_episode"}},
-    "paper": {"goals": {"resample": "every_n_episodes", "resample_every": 5}},
-}
 
 
 def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:

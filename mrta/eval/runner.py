@@ -29,6 +29,13 @@ from tqdm import tqdm
 from mrta.envs import MultiRobotEnv
 from mrta.eval.metrics import EpisodeLog
 
+PROTOCOLS = {
+    "independent": {"goals": {"resample": "every_episode"}},
+    "paper": {"goals": {"resample": "every_n_episodes", "resample_every": 5}},
+}
+"""Scenario overrides of each evaluation protocol: new goals every episode, or the paper's test
+(goals re-drawn every 5 episodes)."""
+
 
 def episode_seed(seed: int, index: int) -> int:
     """The generator seed that spawns episode ``index`` of an evaluation seeded with ``seed``."""

@@ -1,8 +1,9 @@
-"""Evaluation episodes of a checkpoint: success, collision and timeout rates.
+"""Loading a checkpoint's model, and a quick evaluation printed as JSON (no files written).
 
-Each arena runs exactly ``episodes / arenas`` episodes and later ones are discarded, so arenas
-whose episodes end early (collisions) are not over-represented. The policy is deterministic
-(the most probable bin of each head) unless ``sample=True``.
+The episodes run through the evaluation harness (``mrta.eval.runner``), so they are the same
+episodes, with the same outcome definitions, as ``scripts/eval.py`` with the same seed (which
+also writes reports and pictures). The policy is deterministic (the most probable bin of each
+head) unless ``sample=True``.
 
     python -m mrta.train.evaluate checkpoint=runs/NAME/checkpoints/best.pt episodes=200 seed=1
 """
@@ -14,12 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import torch
-from tensordict.nn import set_composite_lp_aggregate
-from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-from mrta.collectors import EnvFactory
-from mrta.config import ConfigError, build
+from mrta.config import ConfigError, build, merge
+from mrta.envs import make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.train.checkpoint import CheckpointError, load, restore
 from mrta.train.config import TrainConfig, parse_overrides
@@ -45,42 +42,17 @@ def load_policy(checkpoint: str | Path):
     return model.get_policy_operator(), cfg, shapes
 
 
-def evaluate(policy, env_factory: EnvFactory, *, episodes: int, seed: int, sample: bool = False) -> dict[str, Any]:
-    """Run ``episodes`` episodes (a multiple of the factory's arenas) and summarise them."""
-    set_composite_lp_aggregate(False).set()
-    env = env_factory()
-    arenas = env.batch_size[0]
-    if episodes < 1 or episodes % arenas:
-        raise ValueError(f"episodes must be a positive multiple of the {arenas} arenas, got {episodes}")
-    per_arena = episodes // arenas
-    env.set_seed(seed)
-    counts = torch.zeros(arenas, dtype=torch.long)
-    outcome = {"success": 0, "collision": 0, "timeout": 0}
-    steps = []
-    td = env.reset()
-    mode = ExplorationType.RANDOM if sample else ExplorationType.DETERMINISTIC
-    with torch.no_grad(), set_exploration_type(mode):
-        while bool((counts < per_arena).any()):
-            td = policy(td)
-            out, td = env.step_and_maybe_reset(td)
-            nxt = out["next"]
-            done = nxt["done"].view(-1)
-            keep = done & (counts < per_arena)
-            if keep.any():
-                outcome["success"] += int(nxt["success"].view(-1)[keep].sum())
-                outcome["collision"] += int(nxt["agents", "collision"].squeeze(-1).any(-1)[keep].sum())
-                outcome["timeout"] += int(nxt["truncated"].view(-1)[keep].sum())
-                steps += nxt["agents", "observation", "time"][keep][:, :, 0].amax(-1).tolist()
-            counts += done.long()
-    env.close()
-    n = arenas * per_arena
-    return {
-        "episodes": n,
-        "success_rate": outcome["success"] / n,
-        "collision_rate": outcome["collision"] / n,
-        "timeout_rate": outcome["timeout"] / n,
-        "mean_episode_seconds": sum(steps) / max(len(steps), 1),
-    }
+def evaluate(policy, env, *, episodes: int, seed: int, sample: bool = False) -> dict[str, Any]:
+    """``episodes`` episodes (a multiple of ``env``'s arenas) through the evaluation harness
+    (``mrta.eval.runner``: the same episodes and outcome definitions as ``scripts/eval.py``),
+    summarised as success, collision and timeout rates."""
+    from mrta.eval.metrics import summarize
+    from mrta.eval.runner import run_episodes
+
+    result = run_episodes(env, policy, episodes=episodes, seed=seed, sample=sample)
+    s = summarize(result.episodes, seed=seed)
+    keys = ("episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "makespan_mean")
+    return {k: s[k] for k in keys} | {"mean_episode_seconds": s["mean_episode_seconds"]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,8 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         policy, cfg, _ = load_policy(checkpoint)
-        factory = EnvFactory(scenario or cfg.env.scenario, cfg.env.overrides, num_envs, "cpu", False)
-        report = evaluate(policy, factory, episodes=episodes, seed=seed, sample=sample)
+        from mrta.eval.runner import PROTOCOLS
+
+        over = merge(dict(cfg.env.overrides), PROTOCOLS["independent"])
+        env = make_env(scenario or cfg.env.scenario, num_envs=num_envs, **over)
+        report = evaluate(policy, env, episodes=episodes, seed=seed, sample=sample)
+        env.close()
     except (FileNotFoundError, ValueError, ConfigError) as e:
         print(f"mrta.train.evaluate: error: {e}", file=sys.stderr)
         return 2
