@@ -82,6 +82,18 @@ def test_collision_under_end_episode_terminates_everyone():
     assert nxt["agents", "terminated"][0, :, 0].all()
 
 
+def test_episode_collision_latches_until_the_next_reset_under_end_agent():
+    """Under end_agent the crashed robot parks and the episode goes on; the root
+    ``episode_collision`` (what every outcome rate counts) stays set until the next reset."""
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, episode={"collision_rule": "end_agent"})
+    place(env, robots=[(0.22, 2.5, math.pi), (2.5, 2.5, 0.0)], goals=[(4.5, 4.5), (4.0, 4.0)])
+    nxt = step(env, MAX, MID)
+    assert nxt["agents", "collision"][0, 0, 0] and nxt["episode_collision"].item() and not nxt["done"].item()
+    nxt = step(env, MID, MID)
+    assert not nxt["agents", "collision"].any() and nxt["episode_collision"].item()
+    assert not env.reset()["episode_collision"].item()
+
+
 def test_partial_reset_touches_only_done_arenas():
     env = empty_env(num_envs=3)
     for b in range(3):

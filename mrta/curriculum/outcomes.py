@@ -19,7 +19,8 @@ class EpisodeOutcomes:
     success: torch.Tensor
     """Every active goal claimed, before any episode-ending collision and before T_max."""
     collision: torch.Tensor
-    """Some robot collided during the final step."""
+    """Some robot collided during the episode (``episode_collision``; under ``end_agent`` the
+    episode goes on after it)."""
     timeout: torch.Tensor
     """Truncated at T_max."""
     goal_rate: torch.Tensor
@@ -58,7 +59,7 @@ class EpisodeOutcomes:
         return cls(
             stage_id=nxt["stage_id"].squeeze(-1)[done],
             success=nxt["success"].squeeze(-1)[done],
-            collision=agents["collision"].squeeze(-1).any(-1),
+            collision=nxt["episode_collision"].squeeze(-1)[done],
             timeout=nxt["truncated"].squeeze(-1)[done],
             goal_rate=claimed.float() / goals.float(),
             mean_reward=mean_reward,

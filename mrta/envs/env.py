@@ -9,7 +9,9 @@ Actions are two categorical indices per robot, ``("agents", "action", "linear")`
 ``("agents", "action", "angular")``, each in ``[0, bins)`` and mapped to velocities by
 ``bin_speeds``. ``("agents", "collision_cause")`` says what a colliding robot touched (a code
 into ``CONTACT_CAUSES``) and ``("agents", "collision_struck")`` whether it was hit while
-standing or moving away rather than driving into it.
+standing or moving away rather than driving into it. At the root, ``success`` says the episode
+was won and ``episode_collision`` that some robot collided since it started (the one collision
+definition of training statistics, the curriculum and evaluation).
 """
 
 from __future__ import annotations
@@ -108,6 +110,7 @@ class MultiRobotEnv(EnvBase):
         self.observation_spec = Composite(
             agents=agents,
             success=flag(1),
+            episode_collision=flag(1),
             stage_id=Unbounded(shape=(B, 1), dtype=torch.int64, device=dev),
             shape=(B,),
             device=dev,
@@ -340,7 +343,8 @@ class MultiRobotEnv(EnvBase):
             batch_size=(B, R),
         )
         return TensorDict(
-            {"agents": agents, "success": w.last_success.unsqueeze(-1), "stage_id": w.stage_id.unsqueeze(-1)},
+            {"agents": agents, "success": w.last_success.unsqueeze(-1),
+             "episode_collision": w.episode_collision.unsqueeze(-1), "stage_id": w.stage_id.unsqueeze(-1)},
             batch_size=(B,),
             device=self.device,
         )

@@ -111,7 +111,8 @@ class World:
         "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
         "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
         "mov_pos", "mov_vel", "mov_target", "mov_r", "mov_active", "time", "episodes_since_layout",
-        "last_success", "has_layout", "arena_size", "t_max", "end_episode", "tolerance", "stage_id",
+        "last_success", "episode_collision", "has_layout", "arena_size", "t_max", "end_episode", "tolerance",
+        "stage_id",
     )
     """State that ``reset`` writes in place (and therefore copies first)."""
 
@@ -144,6 +145,7 @@ class World:
         self.time = z(B)
         self.episodes_since_layout = z(B, dtype=torch.long)
         self.last_success = z(B, dtype=torch.bool)
+        self.episode_collision = z(B, dtype=torch.bool)  # some robot collided since the episode started
         self.has_layout = z(B, dtype=torch.bool)
         # per-environment stage parameters, copied from the pending stage at reset
         self.arena_size = torch.full((B,), spec.arena.size, device=dev)
@@ -294,6 +296,7 @@ class World:
         self.has_layout[idx] = True
         self.time[idx] = 0.0
         self.last_success[idx] = False
+        self.episode_collision[idx] = False
 
     def _uniform(self, n: int, k: int, lo: Tensor, hi: Tensor) -> Tensor:
         """``[n, k, 2]`` points uniform in ``[lo, hi]^2`` (``lo``, ``hi``: ``[n]``)."""
@@ -521,6 +524,7 @@ class World:
         terminated = success | crash_end | all_stopped
         truncated = (self.time >= self.t_max - 1e-6) & ~terminated
         self.last_success = success
+        self.episode_collision = self.episode_collision | collided.any(-1)
         return StepEvents(acting, collided, cause, struck, claimed, occupied, success, terminated, truncated)
 
     def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:

@@ -57,19 +57,18 @@ class Counters:
     """Frames at which the next validation runs."""
 
 
-def episode_stats(data: TensorDictBase) -> dict[str, float]:
-    """Outcomes of the episodes that ended in this batch, and the mean of each reward term."""
+def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, float]:
+    """Outcomes of the episodes that ended in this batch (``outcomes``, the curriculum's own),
+    and the mean of each reward term."""
     nxt = data["next"]
     done = nxt["done"].squeeze(-1)  # [N, T]
     out: dict[str, float] = {}
-    n = int(done.sum())
+    n = len(outcomes)
     active_slot = nxt["agents", "slot_active"].squeeze(-1)  # [N, T, R] robots in the episode
     if n:
-        collided = nxt["agents", "collision"].squeeze(-1).any(-1)
         out["episodes"] = n
-        out["success_rate"] = float(nxt["success"].squeeze(-1)[done].float().mean())
-        out["collision_rate"] = float(collided[done].float().mean())
-        out["timeout_rate"] = float(nxt["truncated"].squeeze(-1)[done].float().mean())
+        for name in ("success_rate", "collision_rate", "timeout_rate"):
+            out[name] = float(outcomes.measure(name).mean())
         cause = nxt["agents", "collision_cause"].squeeze(-1)[done]  # [n, R] what each robot hit at the end
         for code, name in enumerate(CONTACT_CAUSES[1:], start=1):
             out[f"collision/{name}"] = float((cause == code).any(-1).float().mean())
@@ -368,7 +367,8 @@ class Trainer:
             for data in self.collector:
                 data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
                 frames = data.numel()
-                stats = episode_stats(data)
+                outcomes = EpisodeOutcomes.from_batch(data)
+                stats = episode_stats(data, outcomes)
                 metrics = self.update(data)
                 self.collector.update_policy_weights_()
                 self.counters.frames += frames
@@ -379,7 +379,6 @@ class Trainer:
                 metrics["train/agent_fps"] = metrics["train/agent_steps_in_batch"] / (now - t_last)
                 metrics["train/frames"] = self.counters.frames
                 t_last = now
-                outcomes = EpisodeOutcomes.from_batch(data)
                 if self.scheduler is not None:
                     outcomes = self.advance_curriculum(data, outcomes, metrics)
                 for cb in self.callbacks:
