@@ -25,7 +25,7 @@ test-all: $(STAMP)
 	$(PY) -m pytest -m ''
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check mrta tests benchmarks scripts
+	$(VENV)/bin/ruff check mrta tests benchmarks scripts examples
 
 # The shipped policy on 100 full-task episodes: demo/report.md, report.json, a trajectory PNG and
 # an episode GIF (scripts/demo.py; a second run replaces the previous demo output).
