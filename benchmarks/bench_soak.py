@@ -52,7 +52,15 @@ class Soak:
         return float(np.polyfit(f / 1e6, r, 1)[0]) if len(f) > 2 else float("nan")
 
 
-def soak(frames: int, overrides: list[str], warmup: int = 5, csv_path: str | None = None) -> Soak:
+def malloc_trim() -> None:
+    """Hand the C allocator's free memory back to the OS (glibc ``malloc_trim(0)``), so RSS
+    counts what is in use rather than what the allocator keeps for reuse."""
+    import ctypes
+
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
+
+
+def soak(frames: int, overrides: list[str], warmup: int = 5, csv_path: str | None = None, trim: bool = False) -> Soak:
     with tempfile.TemporaryDirectory() as runs:
         base = ["preset=default", "exp_name=soak", f"runs_dir={runs}", "logger.progress_bar=false",
                 f"collector.total_frames={frames}", "checkpoint.every_frames=1000000", "checkpoint.keep_last=2"]
@@ -61,6 +69,8 @@ def soak(frames: int, overrides: list[str], warmup: int = 5, csv_path: str | Non
         out = Soak([], [], [], 0.0, warmup)
 
         def sample(trainer, data, metrics) -> None:
+            if trim:
+                malloc_trim()
             out.frames.append(trainer.counters.frames)
             out.rss.append(rss_mb())
             out.fds.append(open_fds())
@@ -82,9 +92,10 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=5, help="iterations left out of the slope")
     p.add_argument("--flat-mb", type=float, default=100.0, help="fitted growth over the run that still counts as flat")
     p.add_argument("--csv", default=None, help="write every sample here")
+    p.add_argument("--trim", action="store_true", help="malloc_trim(0) before each sample: RSS in use, not kept by the allocator")
     p.add_argument("overrides", nargs="*", help="key=value training overrides")
     a = p.parse_args()
-    s = soak(a.frames, a.overrides, a.warmup, a.csv)
+    s = soak(a.frames, a.overrides, a.warmup, a.csv, a.trim)
     growth = s.slope_mb_per_million * (s.frames[-1] - s.frames[a.warmup]) / 1e6
     print(f"{s.frames[-1]:,} env-steps in {s.seconds / 60:.1f} min; RSS after warm-up ({a.warmup} iterations) "
           f"{s.rss[a.warmup]:.0f} MB, at the end {s.rss[-1]:.0f} MB, max {max(s.rss):.0f} MB; slope "
