@@ -234,7 +234,9 @@ def test_an_interrupted_evaluation_writes_no_report(tmp_path, sig):
     out = tmp_path / "ev"
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "eval.py"), "policy=greedy", "episodes=400",
                              "num_envs=4", "compile=false", f"out={out}", "progress_bar=false"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # a background shell starts its jobs with SIGINT ignored; a terminal's Ctrl-C does not
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(8)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
