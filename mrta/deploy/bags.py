@@ -159,6 +159,10 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
             raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
         conns = [c for c in reader.connections if c.topic in wanted]
 
+        def ready() -> bool:
+            """Every robot has a scan and a pose, and the goals are known."""
+            return goal_xy is not None and all(s is not None for s in scans) and not np.isnan(poses).any()
+
         def tick(stamp: int) -> None:
             nonlocal steps
             for i, (ns, runner) in enumerate(zip(robots, runners, strict=True)):
@@ -170,8 +174,7 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
 
         for conn, stamp, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
-            while next_tick is not None and stamp > next_tick and goal_xy is not None \
-                    and all(s is not None for s in scans) and not np.isnan(poses).any():
+            while next_tick is not None and stamp > next_tick and ready():
                 tick(next_tick)
                 next_tick += period_ns
             if conn.topic == "/goals":
@@ -185,7 +188,7 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
             else:
                 p = msg.pose.pose
                 poses[odom_topics[conn.topic]] = (p.position.x, p.position.y, yaw_of(p.orientation))
-        if next_tick is not None and all(s is not None for s in scans) and not np.isnan(poses).any() and goal_xy is not None:
+        if next_tick is not None and ready():
             tick(next_tick)
     return Replayed(steps, commands)
 

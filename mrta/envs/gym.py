@@ -23,6 +23,19 @@ from mrta.envs.env import ACTION_BINS, make_env
 from mrta.envs.scenario import ScenarioSpec
 
 
+def one_arena_env(owner: str, scenario: str | dict, render_mode: str | None, overrides: dict[str, Any]):
+    """The one-arena ``MultiRobotEnv`` behind an adapter (``owner`` names it in errors), after
+    checking ``render_mode`` and that every override names a scenario section (a plain
+    TypeError, which wrappers such as torchrl's GymEnv expect)."""
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    sections = {f.name for f in dataclasses.fields(ScenarioSpec)}
+    for key in overrides:
+        if key.split(".")[0] not in sections:
+            raise TypeError(f"{owner}() got an unexpected keyword argument '{key}' (scenario sections: {sorted(sections)})")
+    return make_env(scenario, num_envs=1, **overrides)
+
+
 def robot_spaces(spec: ScenarioSpec, lead: tuple[int, ...] = ()) -> dict[str, spaces.Space]:
     """The spaces of one robot's observation entries (``lead`` dimensions in front, e.g. the
     robot slots): ``("agents", "observation")`` of the TorchRL environment, masks as int8 0/1
@@ -46,15 +59,8 @@ class MultiRobotGymEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, scenario: str | dict = "full", render_mode: str | None = None, **overrides: Any) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        sections = {f.name for f in dataclasses.fields(ScenarioSpec)}
-        for key in overrides:
-            if key.split(".")[0] not in sections:  # a plain TypeError, which wrappers (torchrl's GymEnv) expect
-                raise TypeError(f"MultiRobotGymEnv() got an unexpected keyword argument '{key}' "
-                                f"(scenario sections: {sorted(sections)})")
-        self.env = make_env(scenario, num_envs=1, **overrides)
+        self.env = one_arena_env("MultiRobotGymEnv", scenario, render_mode, overrides)
         spec = self.env.spec
         R = spec.robots.slots
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.episode.control_period)}

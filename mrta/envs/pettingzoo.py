@@ -21,7 +21,6 @@ at ``T_max`` they are truncated. Actions of agents that are not live are ignored
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -29,24 +28,16 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mrta.envs.env import ACTION_BINS, ACTION_KEYS, make_env
-from mrta.envs.gym import robot_spaces
-from mrta.envs.scenario import ScenarioSpec
+from mrta.envs.env import ACTION_BINS, ACTION_KEYS
+from mrta.envs.gym import one_arena_env, robot_spaces
 
 
 class MultiRobotParallelEnv(ParallelEnv):
     metadata = {"name": "mrta_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, scenario: str | dict = "full", render_mode: str | None = None, **overrides: Any) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        sections = {f.name for f in dataclasses.fields(ScenarioSpec)}
-        for key in overrides:
-            if key.split(".")[0] not in sections:
-                raise TypeError(f"MultiRobotParallelEnv() got an unexpected keyword argument '{key}' "
-                                f"(scenario sections: {sorted(sections)})")
         self.render_mode = render_mode
-        self.env = make_env(scenario, num_envs=1, **overrides)
+        self.env = one_arena_env("MultiRobotParallelEnv", scenario, render_mode, overrides)
         spec = self.env.spec
         self.metadata = {**self.metadata, "render_fps": round(1.0 / spec.episode.control_period)}
         self.possible_agents = [f"robot_{i}" for i in range(spec.robots.slots)]
