@@ -304,7 +304,6 @@ def test_fuzzed_curricula_are_accepted_or_rejected_with_a_config_error(data):
 
 # -- soak ------------------------------------------------------------------------------------------
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="RSS still grows (~870 MB over the first 10^6 steps): benchmarks/RESULTS.md, soak")
 def test_memory_is_flat_over_a_million_training_steps():
     """The default preset on the full task for 10^6 environment steps (about 60 iterations).
     Bound: one leaked rollout batch per iteration (16,384 steps x 4 robots, observation and

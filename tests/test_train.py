@@ -292,15 +292,24 @@ def test_sigterm_stops_after_the_iteration_with_a_checkpoint(tmp_path):
     assert main([*args, "resume=auto", f"collector.total_frames={state['counters']['frames'] + 256}"]) == 0
 
 
-@pytest.mark.parametrize("n, size, count", [(1025, 1024, 1), (16385, 1024, 16), (1500, 1024, 1), (1600, 1024, 2), (3, 1024, 1)])
-def test_minibatches_never_leave_a_tiny_remainder(n, size, count):
+@pytest.mark.parametrize("n, size, count", [(1025, 1024, 1), (16385, 1024, 16), (1500, 1024, 1), (1600, 1024, 2),
+                                           (16900, 1024, 17), (3, 1024, 1), (1024, 1024, 1)])
+def test_minibatches_have_one_shape_and_use_every_sample(n, size, count):
     from mrta.train.trainer import minibatches
 
     parts = minibatches(n, size)
     assert len(parts) == count
-    lengths = [len(p) for p in parts]
-    assert max(lengths) - min(lengths) <= 1  # nearly equal: no single-sample minibatch
-    assert sorted(torch.cat(parts).tolist()) == list(range(n))  # every sample once per epoch
+    assert {len(p) for p in parts} == {min(n, size)}  # one shape: no tiny remainder, no new kernels
+    for p in parts:
+        assert len(set(p.tolist())) == len(p)  # distinct samples within a minibatch
+    used = set(torch.cat(parts).tolist())
+    assert used <= set(range(n)) and len(used) >= min(count * size, n)  # nothing left out when the epoch is longer
+
+
+def test_padded_length_is_the_next_power_of_two():
+    from mrta.train.trainer import padded_length
+
+    assert [padded_length(n) for n in (1, 2, 3, 4, 5, 512, 513)] == [1, 2, 4, 4, 8, 512, 1024]
 
 
 def test_rollout_values_equal_the_critic_on_every_step_and_next_observation(tmp_path):

@@ -21,10 +21,17 @@ env:
   num_envs: 512               # arenas per environment (32 steps each per batch)
   compile: true               # torch.compile the simulator (seconds once per process)
 collector:
-  num_workers: 0              # 0: collect in this process; N: N worker processes
+  backend: auto               # local | multiprocess | ray | auto (local for 0 workers, else multiprocess)
+  num_workers: 0              # worker processes of the multiprocess backend (0: collect in this process)
   frames_per_batch: 16384     # environment steps per batch (all workers)
   total_frames: 10000000      # environment steps to train for
   threads_per_worker: 1       # torch threads per worker process
+ray:                          # collector.backend=ray only (docs/distributed.md)
+  address: null               # null: a local Ray instance sized to the run | auto | host:port | ray://host:port
+  num_collectors: 2           # remote collector actors, env.num_envs arenas each
+  num_cpus: 1                 # CPUs Ray reserves per collector (its torch threads)
+  num_gpus: 0.0               # GPUs Ray reserves per collector (the collectors step on CPU)
+  runtime_env: {}             # Ray runtime_env for the workers, e.g. {pip: [mrta]}; empty: mrta installed there
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
   precision: auto             # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)

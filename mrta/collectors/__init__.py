@@ -1,5 +1,5 @@
-"""Collector factory: one process or several, policy weights and curriculum stages pushed to them."""
+"""Collector factory: one process, several, or a Ray cluster; policy weights and curriculum stages pushed to them."""
 
-from mrta.collectors.factory import EnvFactory, make_collector, push_stage
+from mrta.collectors.factory import BACKENDS, EnvFactory, batches, make_collector, push_stage
 
-__all__ = ["EnvFactory", "make_collector", "push_stage"]
+__all__ = ["BACKENDS", "EnvFactory", "batches", "make_collector", "push_stage"]

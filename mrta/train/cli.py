@@ -12,25 +12,39 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
         return 0
+    from mrta.collectors.ray import WorkerDied, init_ray
     from mrta.train.checkpoint import CheckpointWriteError
-    from mrta.train.config import load_train_config
+    from mrta.train.config import collector_backend, load_train_config
     from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
 
+    owns_ray = False
     try:
-        cfg = load_train_config(args)
-        run_dir, resume_from = prepare_run_dir(cfg)
-        trainer = Trainer(cfg, run_dir, resume_from=resume_from)
-    except (ConfigError, FileExistsError, FileNotFoundError) as e:
-        print(f"mrta-train: error: {e}", file=sys.stderr)
-        return 2
-    try:
-        counters = trainer.run()
-    except TrainingDiverged as e:
-        print(f"mrta-train: stopped: {e}", file=sys.stderr)
-        return 3
-    except CheckpointWriteError as e:
-        print(f"mrta-train: stopped: {e}", file=sys.stderr)
-        return 4
+        try:
+            cfg = load_train_config(args)
+            if collector_backend(cfg.collector) == "ray":
+                owns_ray = init_ray(cfg.ray)  # an unreachable cluster is refused before the run directory exists
+            run_dir, resume_from = prepare_run_dir(cfg)
+            trainer = Trainer(cfg, run_dir, resume_from=resume_from)
+        except (ConfigError, FileExistsError, FileNotFoundError) as e:
+            print(f"mrta-train: error: {e}", file=sys.stderr)
+            return 2
+        try:
+            counters = trainer.run()
+        except TrainingDiverged as e:
+            print(f"mrta-train: stopped: {e}", file=sys.stderr)
+            return 3
+        except CheckpointWriteError as e:
+            print(f"mrta-train: stopped: {e}", file=sys.stderr)
+            return 4
+        except WorkerDied as e:
+            print(f"mrta-train: stopped: {e}; the run's state is saved: continue with exp_name={cfg.exp_name} "
+                  "resume=auto", file=sys.stderr)
+            return 5
+    finally:
+        if owns_ray:
+            import ray
+
+            ray.shutdown()
     if trainer.stop_requested:
         print(f"stopped by {trainer.stop_requested} at {counters.frames} frames; continue with "
               f"exp_name={cfg.exp_name} resume=auto (run in {run_dir})")

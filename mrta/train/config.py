@@ -15,6 +15,8 @@ from typing import Any, Literal
 
 import yaml
 
+from mrta.collectors.ray import RayConfig
+from mrta.collectors.ray import check as check_ray
 from mrta.config import ConfigError, build, load_yaml, merge, nest, parse_overrides, to_dict
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
@@ -42,8 +44,12 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class CollectorConfig:
+    backend: Literal["auto", "local", "multiprocess", "ray"] = "auto"
+    """local: collect in the training process (Collector); multiprocess: num_workers processes on
+    this machine (MultiSyncCollector); ray: the actors of the ``ray`` section (RayCollector);
+    auto: local if num_workers is 0, else multiprocess."""
     num_workers: int = 0
-    """0: collect in the training process (Collector); N >= 1: N worker processes (MultiSyncCollector)."""
+    """Worker processes of the multiprocess backend (0 with local and ray)."""
     frames_per_batch: int = 16384
     """Environment steps per batch, all workers together (each env step holds every robot)."""
     total_frames: int = 10_000_000
@@ -146,6 +152,8 @@ class TrainConfig:
     """none (train on env.scenario), a name under configs/curriculum/, or a YAML path."""
     env: EnvConfig = field(default_factory=EnvConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+    ray: RayConfig = field(default_factory=RayConfig)
+    """The Ray cluster and its collectors (collector.backend=ray only)."""
     model: ModelCfg = field(default_factory=ModelCfg)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
@@ -171,7 +179,17 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     c = cfg.collector
     need(c.num_workers >= 0, "collector.num_workers", f"must be >= 0, got {c.num_workers}")
     need(c.threads_per_worker >= 1, "collector.threads_per_worker", f"must be >= 1, got {c.threads_per_worker}")
-    n_env = cfg.env.num_envs * max(1, c.num_workers)
+    backend = collector_backend(c)
+    need(backend != "local" or c.num_workers == 0, "collector.num_workers",
+         f"must be 0 with collector.backend=local, got {c.num_workers}")
+    need(backend != "multiprocess" or c.num_workers >= 1, "collector.num_workers",
+         f"must be >= 1 with collector.backend=multiprocess, got {c.num_workers}")
+    need(backend != "ray" or c.num_workers == 0, "collector.num_workers",
+         f"must be 0 with collector.backend=ray (ray.num_collectors sets the workers), got {c.num_workers}")
+    if backend == "ray":
+        check_ray(cfg.ray)
+    workers = {"local": 1, "multiprocess": c.num_workers, "ray": cfg.ray.num_collectors}[backend]
+    n_env = cfg.env.num_envs * workers
     need(c.frames_per_batch >= n_env and c.frames_per_batch % n_env == 0, "collector.frames_per_batch",
          f"must be a positive multiple of env.num_envs x workers = {n_env}, got {c.frames_per_batch}")
     need(c.total_frames >= c.frames_per_batch, "collector.total_frames",
@@ -209,6 +227,13 @@ def validate(cfg: TrainConfig) -> TrainConfig:
 
         load_curriculum(cfg.curriculum, load_scenario(cfg.env.scenario, **env_overrides(cfg)))
     return cfg
+
+
+def collector_backend(c: CollectorConfig) -> str:
+    """``c.backend`` with ``auto`` resolved: local for 0 workers, else multiprocess."""
+    if c.backend == "auto":
+        return "local" if c.num_workers == 0 else "multiprocess"
+    return c.backend
 
 
 def env_overrides(cfg: TrainConfig) -> dict[str, Any]:

@@ -26,15 +26,16 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import set_composite_lp_aggregate
 from torchrl.objectives.value import GAE
 
-from mrta.collectors import EnvFactory, make_collector, push_stage
+from mrta.collectors import EnvFactory, batches, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
+from mrta.collectors.ray import WorkerDied
 from mrta.config import merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
-from mrta.train.config import TrainConfig, config_to_yaml, env_overrides
+from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.logging import MetricLogger
 from mrta.train.losses import AGENT_KEYS, make_loss
 
@@ -86,12 +87,29 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
 
 
 def minibatches(n: int, size: int, *, device: torch.device | str = "cpu") -> tuple[torch.Tensor, ...]:
-    """A random split of ``n`` samples into ``round(n / size)`` (at least 1) nearly equal
-    minibatches. The number of acting agent-steps changes from batch to batch, and a plain
-    ``split(size)`` leaves a remainder that can be a single sample: its normalised advantage is
-    NaN, and one noisy gradient step is taken on it."""
-    k = max(1, round(n / size))
-    return torch.randperm(n, device=device).tensor_split(k)
+    """One epoch's minibatches over ``n`` samples: ``round(n / size)`` of exactly ``size``
+    distinct samples each when ``n > size`` (one random permutation, cut short or continued
+    from its start by less than ``size / 2``), else one of all ``n``.
+
+    The number of acting agent-steps changes from batch to batch; a constant minibatch shape
+    keeps the learner's memory flat (every new input shape makes oneDNN build new kernels and
+    buffers, which glibc then keeps: benchmarks/RESULTS.md, soak) and never leaves a tiny
+    remainder (a single sample's normalised advantage is NaN). Over epochs each sample is
+    used about equally often: every epoch draws a new permutation.
+    """
+    perm = torch.randperm(n, device=device)
+    if n <= size:
+        return (perm,)
+    k = round(n / size)
+    if k * size > n:
+        perm = torch.cat([perm, perm[: k * size - n]])
+    return perm[: k * size].view(k, size).unbind(0)
+
+
+def padded_length(n: int) -> int:
+    """``n`` rounded up to the next power of two (``n >= 1``): a batch of varying size padded to
+    this runs through the network in at most log2 distinct shapes."""
+    return 1 << (n - 1).bit_length()
 
 
 class Trainer:
@@ -104,11 +122,21 @@ class Trainer:
         set_composite_lp_aggregate(False).set()
         self.cfg, self.run_dir = cfg, run_dir
         self.lock = RunLock(run_dir)  # one writer per run directory, released when run() ends
+        self._owns_ray = False
         try:
             self._setup(cfg, resume_from, callbacks)
         except BaseException:
-            self.lock.release()
+            self._release()
             raise
+
+    def _release(self) -> None:
+        """What the trainer holds beyond its objects: the run lock, and Ray if it started it."""
+        if self._owns_ray:
+            import ray
+
+            ray.shutdown()
+            self._owns_ray = False
+        self.lock.release()
 
     def _setup(self, cfg: TrainConfig, resume_from: Path | None, callbacks) -> None:
         """Everything but the lock: model, loss, optimizer, curriculum, collector, logger."""
@@ -148,9 +176,16 @@ class Trainer:
             cfg.env.scenario, self.env_overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
             stage=self.scheduler.stage_kwargs() if self.scheduler else None,
         )
+        self.backend = collector_backend(cfg.collector)
+        if self.backend == "ray":
+            from mrta.collectors.ray import init_ray
+
+            self._owns_ray = init_ray(cfg.ray)  # False where the caller (the CLI) already joined
         self.collector = make_collector(
             self.env_factory,
             self.model,
+            backend=self.backend,
+            ray=cfg.ray,
             num_workers=cfg.collector.num_workers,
             frames_per_batch=cfg.collector.frames_per_batch,
             device=cfg.device,
@@ -201,12 +236,16 @@ class Trainer:
 
     # -- the algorithm -------------------------------------------------------------------------
     def values(self, root: TensorDictBase) -> None:
-        """``("agents", "state_value")`` for the robots in the episode; 0 for unused slots."""
+        """``("agents", "state_value")`` for the robots in the episode; 0 for unused slots.
+
+        ``root`` is ``[rows]``; the critic runs on every slot of ``padded_length(rows)`` rows
+        (the last one repeated), so a varying number of rows reaches it in few shapes."""
         agents = root["agents"]
-        used = agents["slot_active"].squeeze(-1)
-        value = torch.zeros(*used.shape, 1, device=used.device)
-        value[used] = self.critic(TensorDict({"agents": agents[used]}, batch_size=[int(used.sum())]))["agents", "state_value"]
-        agents["state_value"] = value
+        rows = root.shape[0]
+        take = torch.arange(padded_length(rows), device=agents.device).clamp_max(rows - 1)
+        padded = agents[take]
+        value = self.critic(TensorDict({"agents": padded}, batch_size=padded.shape[:1]))["agents", "state_value"]
+        agents["state_value"] = value[:rows] * agents["slot_active"]
 
     def rollout_values(self, data: TensorDictBase) -> None:
         """``("agents", "state_value")`` of every step and of its next observation, for GAE.
@@ -355,6 +394,14 @@ class Trainer:
             saved[sig] = signal.signal(sig, handler)
         return saved
 
+    def push_weights(self) -> None:
+        """The new policy weights to every collector; Ray actors get CPU copies (they step on CPU
+        whatever device the learner is on)."""
+        if self.backend == "ray":
+            self.collector.update_policy_weights_(TensorDict.from_module(self.model).data.to("cpu"))
+        else:
+            self.collector.update_policy_weights_()
+
     def run(self) -> Counters:
         cfg = self.cfg
         every = cfg.checkpoint.every_frames
@@ -364,13 +411,14 @@ class Trainer:
         saved_handlers = self._stop_on_signals()
         t_last = time.perf_counter()
         try:
-            for data in self.collector:
+            for data in batches(self.collector):
                 data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
+                data = data.to(self.device)  # Ray actors collect on CPU for a learner anywhere
                 frames = data.numel()
                 outcomes = EpisodeOutcomes.from_batch(data)
                 stats = episode_stats(data, outcomes)
                 metrics = self.update(data)
-                self.collector.update_policy_weights_()
+                self.push_weights()
                 self.counters.frames += frames
                 self.counters.iterations += 1
                 now = time.perf_counter()
@@ -408,6 +456,9 @@ class Trainer:
                     self.ckpt.save(self.state(), self.counters.frames, periodic=periodic, best=best)
                 if done:
                     break
+        except WorkerDied:  # the learner's state is whole: keep it, so resume=auto loses nothing
+            self.ckpt.save(self.state(), self.counters.frames, periodic=True, best=False)
+            raise
         finally:
             for sig, old in saved_handlers.items():
                 signal.signal(sig, old)
@@ -415,7 +466,7 @@ class Trainer:
             if self._validation_env is not None:
                 self._validation_env.close()
             self.logger.close()
-            self.lock.release()
+            self._release()
         return self.counters
 
 
