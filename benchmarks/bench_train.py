@@ -1,7 +1,8 @@
 """End-to-end training throughput (collection + GAE + PPO update) in agent-steps/s.
 
 Runs the real Trainer for ``--iterations`` iterations of a preset and reports the median over
-iterations after the first two (which pay for torch.compile). Agent-steps are acting robots
+iterations after the first two (which pay for torch.compile), with the iteration split into
+waiting for the batch (collection, or its transfer from workers) and the update. Agent-steps are acting robots
 per environment step, i.e. what the loss trains on.
 
     python benchmarks/bench_train.py --preset default --iterations 12 [key=value ...]
@@ -32,14 +33,20 @@ def main() -> None:
                                  "logger.progress_bar=false", f"collector.total_frames={fpb * a.iterations}",
                                  f"checkpoint.every_frames={fpb * a.iterations}", *a.overrides])
         run_dir, _ = prepare_run_dir(cfg)
-        marks: list[tuple[float, int, int]] = []
+        marks: list[tuple[float, int, int, float, float]] = []
         trainer = Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: marks.append(
-            (time.perf_counter(), int(m["train/agent_steps_in_batch"]), data.numel()))])
+            (time.perf_counter(), int(m["train/agent_steps_in_batch"]), data.numel(),
+             m["time/collection_s"], m["time/update_s"]))])
         trainer.run()
-    rates = [(n / (t1 - t0), f / (t1 - t0)) for (t0, _, _), (t1, n, f) in zip(marks[1:], marks[2:], strict=False)]
+    steady = list(zip(marks[1:], marks[2:], strict=False))
+    rates = [(n / (t1 - t0), f / (t1 - t0)) for (t0, *_), (t1, n, f, _, _) in steady]
     agent = statistics.median(r[0] for r in rates)
     env = statistics.median(r[1] for r in rates)
-    print(f"preset={a.preset} {' '.join(a.overrides)}: {agent:,.0f} agent-steps/s, {env:,.0f} env-steps/s "
+    seconds = statistics.median(t1 - t0 for (t0, *_), (t1, *_) in steady)
+    collect = statistics.median(m[3] for m in marks[2:])
+    update = statistics.median(m[4] for m in marks[2:])
+    print(f"preset={a.preset} {' '.join(a.overrides)}: {agent:,.0f} agent-steps/s, {env:,.0f} env-steps/s, "
+          f"{seconds:.2f} s per iteration (waiting for the batch {collect:.2f} s, update {update:.2f} s) "
           f"(median of {len(rates)} iterations, frames_per_batch={fpb})")
 
 

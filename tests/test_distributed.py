@@ -137,3 +137,16 @@ def test_a_killed_ray_actor_ends_the_run_with_a_message_and_its_state_saved(tmp_
     assert load(tmp_path / "k" / "checkpoints" / "last.pt")["counters"]["frames"] == 256
     monkeypatch.setattr(Trainer, "push_weights", push)
     assert main([*args, "resume=auto", "collector.total_frames=512"]) == 0
+
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+
+
+@cuda
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_cuda_learner_trains_with_local_or_ray_collectors(tmp_path, backend):
+    """device=cuda: the model, loss and GAE on the GPU; the simulator too in-process, Ray
+    collectors on CPU with CPU copies of the weights."""
+    args = [*SMOKE, f"collector.backend={backend}", "device=cuda", f"runs_dir={tmp_path}", "exp_name=g"]
+    assert main(args) == 0
+    assert load(tmp_path / "g" / "checkpoints" / "last.pt")["counters"]["frames"] == 512

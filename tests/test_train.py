@@ -333,3 +333,12 @@ def test_rollout_values_equal_the_critic_on_every_step_and_next_observation(tmp_
     for key in [("agents", "state_value"), ("next", "agents", "state_value")]:
         assert torch.allclose(data[key], want[key], atol=1e-5), key
     assert (data["agents", "state_value"][~data["agents", "slot_active"]] == 0).all()
+
+
+def test_training_scopes_its_log_prob_setting_and_leaves_the_process_alone(tmp_path):
+    """The trainer needs one log-prob per action head; it sets that for its own calls only."""
+    from tensordict.nn import composite_lp_aggregate, set_composite_lp_aggregate
+
+    with set_composite_lp_aggregate(True):
+        assert main(smoke(tmp_path, "exp_name=lp")) == 0
+        assert composite_lp_aggregate() is True

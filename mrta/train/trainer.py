@@ -86,6 +86,11 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
     return out
 
 
+PER_HEAD_LOG_PROBS = set_composite_lp_aggregate(False)
+"""Scopes building the model, collection, the loss and validation to one log-prob per action
+head (what the loss and the policy's out_keys expect), whatever the rest of the process has set."""
+
+
 def minibatches(n: int, size: int, *, device: torch.device | str = "cpu") -> tuple[torch.Tensor, ...]:
     """One epoch's minibatches over ``n`` samples: ``round(n / size)`` of exactly ``size``
     distinct samples each when ``n > size`` (one random permutation, cut short or continued
@@ -119,7 +124,6 @@ class Trainer:
     """``best.pt`` is judged on the success rate of this many most recent episodes."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
-        set_composite_lp_aggregate(False).set()
         self.cfg, self.run_dir = cfg, run_dir
         self.lock = RunLock(run_dir)  # one writer per run directory, released when run() ends
         self._owns_ray = False
@@ -138,6 +142,7 @@ class Trainer:
             self._owns_ray = False
         self.lock.release()
 
+    @PER_HEAD_LOG_PROBS
     def _setup(self, cfg: TrainConfig, resume_from: Path | None, callbacks) -> None:
         """Everything but the lock: model, loss, optimizer, curriculum, collector, logger."""
         self.callbacks = list(callbacks)
@@ -268,6 +273,7 @@ class Trainer:
         value[fresh] = ends["agents", "state_value"]
         nxt["agents", "state_value"] = value
 
+    @PER_HEAD_LOG_PROBS
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
         p = self.cfg.ppo
@@ -348,6 +354,7 @@ class Trainer:
         self.curriculum_state = sch.state_dict()
         return current
 
+    @PER_HEAD_LOG_PROBS
     def validate(self) -> dict[str, float]:
         """Deterministic episodes of the current policy on the validation seed, on the target
         task (``env.scenario`` with ``env.overrides``, new goals every episode), through the
@@ -402,6 +409,7 @@ class Trainer:
         else:
             self.collector.update_policy_weights_()
 
+    @PER_HEAD_LOG_PROBS
     def run(self) -> Counters:
         cfg = self.cfg
         every = cfg.checkpoint.every_frames
@@ -409,11 +417,12 @@ class Trainer:
         self.logger.start(self.counters.frames, cfg.collector.total_frames)
         self.stop_requested = None
         saved_handlers = self._stop_on_signals()
-        t_last = time.perf_counter()
+        t_last = t_wait = time.perf_counter()
         try:
             for data in batches(self.collector):
                 data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
                 data = data.to(self.device)  # Ray actors collect on CPU for a learner anywhere
+                t_data = time.perf_counter()
                 frames = data.numel()
                 outcomes = EpisodeOutcomes.from_batch(data)
                 stats = episode_stats(data, outcomes)
@@ -426,6 +435,8 @@ class Trainer:
                 metrics["train/fps"] = frames / (now - t_last)
                 metrics["train/agent_fps"] = metrics["train/agent_steps_in_batch"] / (now - t_last)
                 metrics["train/frames"] = self.counters.frames
+                metrics["time/collection_s"] = t_data - t_wait  # waiting for the batch
+                metrics["time/update_s"] = now - t_data  # GAE, PPO epochs, weights pushed
                 t_last = now
                 if self.scheduler is not None:
                     outcomes = self.advance_curriculum(data, outcomes, metrics)
@@ -456,6 +467,7 @@ class Trainer:
                     self.ckpt.save(self.state(), self.counters.frames, periodic=periodic, best=best)
                 if done:
                     break
+                t_wait = time.perf_counter()
         except WorkerDied:  # the learner's state is whole: keep it, so resume=auto loses nothing
             self.ckpt.save(self.state(), self.counters.frames, periodic=True, best=False)
             raise
