@@ -4,6 +4,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from mrta.envs import make_env
 from mrta.models import ObservationShapes, count_parameters, make_actor_critic
+from mrta.models.policy import encoder_of
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,7 @@ def test_deterministic_mode_takes_the_most_probable_bin(setup):
 def test_gradients_reach_the_shared_trunk_from_both_heads(setup):
     _, td, ac = setup
     out = ac(td.clone())
-    trunk = ac.module[0].module.trunk[0].weight
+    trunk = encoder_of(ac).trunk[0].weight
     lp = out["agents", "action", "linear_log_prob"].sum()
     (g_pol,) = torch.autograd.grad(lp, trunk, retain_graph=True)
     (g_val,) = torch.autograd.grad(out["agents", "state_value"].sum(), trunk)

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from mrta.config import ConfigError, to_dict
+from mrta.models.policy import encoder_of
 from mrta.train.checkpoint import CheckpointManager, atomic_save, load
 from mrta.train.cli import main
 from mrta.train.config import TRAIN_DIR, TrainConfig, load_train_config
@@ -268,7 +269,7 @@ def test_ppo_critic_reuses_the_actor_trunk_and_still_trains_it(tmp_path):
     shared = tr.loss(batch.clone())
     full = make_loss("ClipPPOLoss", tr.policy, tr.critic, ppo=cfg.ppo)(batch.clone())
     assert torch.allclose(shared["loss_critic"], full["loss_critic"], atol=1e-6)
-    trunk = tr.model.module[0].module.trunk[0].weight
+    trunk = encoder_of(tr.model).trunk[0].weight
     (grad,) = torch.autograd.grad(shared["loss_critic"], trunk)
     assert grad.abs().sum() > 0
 

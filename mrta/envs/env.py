@@ -156,7 +156,7 @@ class MultiRobotEnv(EnvBase):
         weights = {sid: self.rewards.stage_weights(spec.reward) for sid, spec in stages.items()}
         main = stages.pop(int(stage_id))
         self.world.set_stage(main, stage_id, replay=stages, replay_fraction=replay_fraction)
-        self.rewards.stage_weights_by_id = {sid: weights[sid] for sid in self.world.stages}
+        self.rewards.set_stages({sid: weights[sid] for sid in self.world.stages})
 
     @property
     def stage(self) -> int:

@@ -184,6 +184,10 @@ class RewardFunction:
             raise ScenarioError("reward.goal/occupied_goal/collision cannot change between stages")
         return weights.to(self.weights.device)
 
+    def set_stages(self, weights: dict[int, Tensor]) -> None:
+        """The weights of every stage a reset may draw, by stage id (``stage_weights`` of each)."""
+        self.stage_weights_by_id = dict(weights)
+
     def reset(self, idx: Tensor, stage_id: Tensor) -> None:
         """Weights of the stage each environment in ``idx`` starts (``stage_id``: ``[n]``)."""
         table = self.stage_weights_by_id

@@ -23,7 +23,7 @@ from torch import Tensor, nn
 
 from mrta.config import ConfigError, build, cli_args
 from mrta.envs.env import ACTION_BINS
-from mrta.models.policy import Encoder, ObservationShapes, PolicyHead
+from mrta.models.policy import Encoder, ObservationShapes, PolicyHead, encoder_of, policy_head_of
 
 
 class RobotActor(nn.Module):
@@ -43,9 +43,7 @@ class RobotActor(nn.Module):
 
 def robot_actor(model) -> RobotActor:
     """The ``RobotActor`` sharing the weights of an ``ActorValueOperator`` from ``make_actor_critic``."""
-    encoder = model.module[0].module
-    head = model.get_policy_head().module[0].module
-    return RobotActor(encoder, head).eval()
+    return RobotActor(encoder_of(model), policy_head_of(model)).eval()
 
 
 def inference_actor(model) -> RobotActor:

@@ -359,6 +359,17 @@ def bf16_is_fast(device: torch.device | str) -> bool:
     return device.type == "cpu" and amx is not None and bool(amx())
 
 
+def encoder_of(model: ActorValueOperator) -> Encoder:
+    """The ``Encoder`` (observation encoders and shared trunk) of a ``make_actor_critic`` model:
+    the module of its common operator, which ``ActorValueOperator`` keeps first."""
+    return model.module[0].module
+
+
+def policy_head_of(model: ActorValueOperator) -> PolicyHead:
+    """The ``PolicyHead`` (two categorical heads' logits) of a ``make_actor_critic`` model."""
+    return model.get_policy_head().module[0].module
+
+
 def set_precision(model: ActorValueOperator, precision: Precision, device: torch.device | str) -> torch.dtype:
     """Set the compute dtype of the encoder and trunk; returns the one in use.
 
@@ -369,7 +380,7 @@ def set_precision(model: ActorValueOperator, precision: Precision, device: torch
     if precision not in get_args(Precision):
         raise ValueError(f"precision must be one of {', '.join(get_args(Precision))}, not {precision!r}")
     use_bf16 = precision == "bfloat16" or (precision == "auto" and bf16_is_fast(device))
-    model.module[0].module.autocast_dtype = torch.bfloat16 if use_bf16 else None
+    encoder_of(model).autocast_dtype = torch.bfloat16 if use_bf16 else None
     return torch.bfloat16 if use_bf16 else torch.float32
 
 
