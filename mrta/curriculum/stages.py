@@ -178,7 +178,7 @@ def _check_against(curriculum: Curriculum, base: Any) -> None:
     import torch
 
     from mrta.envs import MultiRobotEnv
-    from mrta.envs.sim import SpawnError
+    from mrta.envs.spawn import SpawnError
 
     env = MultiRobotEnv(base, num_envs=8)
     env.set_seed(0)

@@ -11,7 +11,7 @@ from mrta.envs.env import (
 from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import REWARD_TERMS, RewardInputs, register_reward_term
 from mrta.envs.scenario import ScenarioError, ScenarioSpec, load_scenario
-from mrta.envs.sim import SpawnError
+from mrta.envs.spawn import SpawnError
 
 __all__ = [
     "ACTION_BINS",

@@ -1,4 +1,5 @@
-"""The batched world: state tensors, spawning, unicycle kinematics, collisions and goal claiming.
+"""The batched world: state tensors, unicycle kinematics, collisions and goal claiming;
+spawning is ``mrta.envs.spawn``.
 
 Everything is a tensor with a leading batch dimension ``B`` (``[B, R, ...]`` for robots), and
 ``step`` has no Python loop over environments or robots. The world knows nothing about
@@ -11,7 +12,6 @@ so a stage change never touches an episode in progress.
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -20,9 +20,9 @@ import torch
 from torch import Tensor
 
 from mrta.envs import physics
-from mrta.envs.geometry import box_sdf, circle_sdf, masked_min
 from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
 from mrta.envs.scenario import ScenarioError, ScenarioSpec
+from mrta.envs.spawn import Spawner
 
 FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
@@ -73,10 +73,6 @@ class _CompiledOrEager:
         return self.fn(*args, **kwargs)
 
 
-class SpawnError(ScenarioError):
-    """The arena is too crowded to place every entity with its clearances."""
-
-
 @dataclass
 class StepEvents:
     """What happened to each robot during one control step (all ``[B, R]`` unless noted)."""
@@ -103,9 +99,6 @@ class StepEvents:
 
 class World:
     """State and physics of ``B`` independent arenas."""
-
-    LAYOUT_TRIES = 8
-    """Layouts drawn for an arena whose robots cannot be placed before giving up."""
 
     _RESET_STATE = (
         "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
@@ -167,7 +160,7 @@ class World:
         self._substep = compiled(physics.substep, mode, dynamic=False)
         self._static_gap_fn = compiled(physics.static_gap, mode, dynamic=True)
         self._eye = torch.eye(R, dtype=torch.bool, device=dev)
-        self._failed: str | None = None  # the first entity that did not fit, for SpawnError
+        self.spawner = Spawner(self)
 
     # -- stages --------------------------------------------------------------------------------
     def set_stage(
@@ -276,218 +269,11 @@ class World:
             relayout = done_eps >= st.goals.resample_every
         relayout = relayout | new_stage | ~self.has_layout[idx]
         self.episodes_since_layout[idx] = torch.where(relayout, 0, done_eps)
-        # An unlucky layout can leave no room for the robots: draw those arenas' layout again.
-        todo, lay = idx, idx[relayout]
-        self._failed = None
-        for _ in range(self.LAYOUT_TRIES):
-            ok_layout = self._spawn_layout(lay, st) if lay.numel() else None
-            ok = self._spawn_episode(todo, st)
-            if ok_layout is not None:
-                ok &= ~torch.isin(todo, lay[~ok_layout])
-            todo = lay = todo[~ok]
-            if todo.numel() == 0:
-                break
-        else:
-            raise SpawnError(
-                f"could not place {self._failed} in {todo.numel()} of {idx.numel()} arenas in {self.LAYOUT_TRIES} layouts of "
-                f"{st.spawn.rounds}x{st.spawn.attempts} candidates per entity: the arena is too crowded for "
-                f"the requested counts, sizes and clearances (spawn.*, static_obstacles.*, arena.size)"
-            )
+        self.spawner.spawn(idx, idx[relayout], st)
         self.has_layout[idx] = True
         self.time[idx] = 0.0
         self.last_success[idx] = False
         self.episode_collision[idx] = False
-
-    def _uniform(self, n: int, k: int, lo: Tensor, hi: Tensor) -> Tensor:
-        """``[n, k, 2]`` points uniform in ``[lo, hi]^2`` (``lo``, ``hi``: ``[n]``)."""
-        u = torch.rand(n, k, 2, generator=self.generator, device=self.device)
-        return lo.view(-1, 1, 1) + u * (hi - lo).view(-1, 1, 1)
-
-    def _rand(self, *shape: int) -> Tensor:
-        return torch.rand(*shape, generator=self.generator, device=self.device)
-
-    def _place(self, idx: Tensor, radius: Tensor, gap_fn, sp) -> tuple[Tensor, Tensor]:
-        """Rejection-sample one point per environment in ``idx`` with ``gap_fn(p) >= 0``.
-
-        ``radius`` ``[n]`` keeps the point that far from the walls; ``gap_fn`` maps candidates
-        ``[m, A, 2]`` and the rows ``[m]`` they belong to, to a slack ``[m, A]``. Returns the
-        points ``[n, 2]`` and ``[n]`` whether each one was found (else: the last candidate).
-        """
-        n = idx.numel()
-        out = torch.zeros(n, 2, device=self.device)
-        todo = torch.arange(n, device=self.device)
-        side = self.arena_size[idx]
-        for _ in range(sp.rounds):
-            cand = self._uniform(todo.numel(), sp.attempts, radius[todo], side[todo] - radius[todo])
-            ok = gap_fn(cand, todo) >= 0
-            first = ok.float().argmax(dim=1)
-            found = ok.any(dim=1)
-            out[todo] = cand[torch.arange(todo.numel(), device=self.device), first]
-            todo = todo[~found]
-            if todo.numel() == 0:
-                break
-        placed = torch.ones(n, dtype=torch.bool, device=self.device)
-        placed[todo] = False
-        return out, placed
-
-    def _note(self, found: Tensor, what: str) -> Tensor:
-        """Remember the first entity that did not fit, for the error message."""
-        if self._failed is None and not bool(found.all()):
-            self._failed = what
-        return found
-
-    def _spawn_layout(self, idx: Tensor, st: ScenarioSpec) -> Tensor:
-        """Static obstacles and goals for the environments ``idx``; ``[n]`` whether all fit."""
-        n, dev = idx.numel(), self.device
-        ok = torch.ones(n, dtype=torch.bool, device=dev)
-        so, sp, gap = st.static_obstacles, st.spawn, st.spawn.obstacle_gap
-        r = st.robots.radius
-        # sizes first (slots beyond the stage's count are inactive)
-        half = so.box_half_size[0] + self._rand(n, self.S, 2) * (so.box_half_size[1] - so.box_half_size[0])
-        byaw = self._rand(n, self.S) * (math.pi if so.rotate_boxes else 0.0)
-        crad = so.circle_radius[0] + self._rand(n, self.C) * (so.circle_radius[1] - so.circle_radius[0])
-        bact = torch.arange(self.S, device=dev).expand(n, -1) < so.boxes
-        cact = torch.arange(self.C, device=dev).expand(n, -1) < so.circles
-        bpos, cpos = torch.zeros(n, self.S, 2, device=dev), torch.zeros(n, self.C, 2, device=dev)
-        bplaced = torch.zeros(n, self.S, dtype=torch.bool, device=dev)
-        cplaced = torch.zeros(n, self.C, dtype=torch.bool, device=dev)
-
-        def obstacle_gap(p: Tensor, rows: Tensor, rad: Tensor) -> Tensor:
-            """Free space between a disk of radius ``rad`` at ``p`` and everything placed so far."""
-            g_box = masked_min(box_sdf(p, bpos[rows], half[rows], byaw[rows])[0], bplaced[rows].unsqueeze(1))
-            g_circ = masked_min(circle_sdf(p, cpos[rows], crad[rows])[0], cplaced[rows].unsqueeze(1))
-            return torch.minimum(g_box, g_circ) - rad.view(-1, 1)
-
-        for j in range(self.S):
-            rows = bact[:, j].nonzero().squeeze(-1)
-            if rows.numel() == 0:
-                continue
-            bound = half[rows, j].norm(dim=-1)
-            p, found = self._place(
-                idx[rows], bound + gap, lambda c, t, rows=rows, bound=bound: obstacle_gap(c, rows[t], bound[t]) - gap, sp
-            )
-            bpos[rows, j], bplaced[rows, j] = p, True
-            ok[rows] &= self._note(found, f"rectangle {j}")
-        for j in range(self.C):
-            rows = cact[:, j].nonzero().squeeze(-1)
-            if rows.numel() == 0:
-                continue
-            rad = crad[rows, j]
-            p, found = self._place(idx[rows], rad + gap, lambda c, t, rows=rows, rad=rad: obstacle_gap(c, rows[t], rad[t]) - gap, sp)
-            cpos[rows, j], cplaced[rows, j] = p, True
-            ok[rows] &= self._note(found, f"cylinder {j}")
-
-        gact = torch.arange(self.G, device=dev).expand(n, -1) < st.goals.count
-        gpos = torch.zeros(n, self.G, 2, device=dev)
-        gplaced = torch.zeros(n, self.G, dtype=torch.bool, device=dev)
-        need = r + sp.goal_clearance
-        for j in range(self.G):
-            rows = gact[:, j].nonzero().squeeze(-1)
-            if rows.numel() == 0:
-                continue
-
-            def goal_gap(c: Tensor, t: Tensor, rows: Tensor = rows) -> Tensor:
-                rr = rows[t]
-                g = obstacle_gap(c, rr, torch.full((t.numel(),), need, device=dev))
-                gg = masked_min(circle_sdf(c, gpos[rr], torch.zeros(t.numel(), self.G, device=dev))[0], gplaced[rr].unsqueeze(1))
-                return torch.minimum(g, gg - (2 * r + sp.goal_clearance))
-
-            gpos[rows, j], found = self._place(idx[rows], torch.full((rows.numel(),), need, device=dev), goal_gap, sp)
-            gplaced[rows, j] = True
-            ok[rows] &= self._note(found, f"goal {j}")
-
-        far = torch.full((), -100.0, device=dev)  # inactive shapes are parked far outside
-        self.box_pos[idx] = torch.where(bact.unsqueeze(-1), bpos, far)
-        self.box_half[idx], self.box_yaw[idx], self.box_active[idx] = half, byaw, bact
-        self.circ_pos[idx] = torch.where(cact.unsqueeze(-1), cpos, far)
-        self.circ_r[idx], self.circ_active[idx] = crad, cact
-        self.goal_pos[idx] = torch.where(gact.unsqueeze(-1), gpos, far)
-        self.goal_active[idx] = gact
-        return ok
-
-    def _static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
-        """Free distance ``[n, A]`` from points to static obstacles and walls in environments ``envs``."""
-        return self._static_gap_fn(p, *self._shapes(envs))
-
-    def _spawn_episode(self, idx: Tensor, st: ScenarioSpec) -> Tensor:
-        """Moving obstacles and robots for the environments ``idx`` (layout in place); ``[n]`` whether all fit."""
-        n, dev, sp = idx.numel(), self.device, st.spawn
-        ok = torch.ones(n, dtype=torch.bool, device=dev)
-        r, mo = st.robots.radius, st.moving_obstacles
-        mact = torch.arange(self.M, device=dev).expand(n, -1) < mo.count
-        margin = mo.radius + 0.05
-        mpos, found = self._spawn_disks(
-            idx, mo.count, self.M, margin, 2 * mo.radius + 0.05, lambda c, e: self._static_gap(c, e) - margin, sp
-        )
-        ok &= self._note(found, "the moving obstacles")
-        heading = self._rand(n, self.M) * 2 * math.pi
-        self.mov_pos[idx] = mpos
-        self.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * mo.speed * mact.unsqueeze(-1)
-        self.mov_r[idx], self.mov_active[idx] = mo.radius, mact
-        self.mov_target[idx] = self._uniform(n, self.M, torch.full((n,), 0.5, device=dev), self.arena_size[idx] - 0.5)
-
-        margin = r + sp.robot_clearance
-
-        def robot_free(c: Tensor, e: Tensor) -> Tensor:
-            g = self._static_gap(c, e) - margin
-            dm = masked_min(circle_sdf(c, self.mov_pos[e], self.mov_r[e])[0], self.mov_active[e].unsqueeze(1))
-            g = torch.minimum(g, dm - (r + sp.moving_clearance))
-            dg = masked_min((c.unsqueeze(2) - self.goal_pos[e].unsqueeze(1)).norm(dim=-1), self.goal_active[e].unsqueeze(1))
-            g = torch.minimum(g, dg - sp.min_robot_goal_distance)
-            if sp.max_robot_goal_distance is not None:
-                g = torch.minimum(g, sp.max_robot_goal_distance - dg)
-            return g
-
-        ract = torch.arange(self.R, device=dev).expand(n, -1) < st.robots.count
-        rpos, found = self._spawn_disks(idx, st.robots.count, self.R, margin, 2 * r + sp.robot_clearance, robot_free, sp)
-        ok &= self._note(found, "the robots")
-        self.robot_pos[idx] = rpos
-        self.robot_yaw[idx] = (self._rand(n, self.R) * 2 - 1) * math.pi
-        self.robot_active[idx] = ract
-        self.robot_done[idx] = False
-        self.robot_cmd[idx] = 0.0
-        self.goal_owner[idx] = -1
-        return ok
-
-    def _spawn_disks(
-        self, idx: Tensor, count: int, slots: int, wall_margin: float, pair_distance: float, free_fn, sp
-    ) -> tuple[Tensor, Tensor]:
-        """``count`` disks per environment in ``idx``, centres at least ``wall_margin`` from the
-        walls and ``pair_distance`` apart: positions ``[n, slots, 2]`` (unused slots far
-        outside) and ``[n]`` whether all fit.
-
-        Every disk draws its candidates at once and ``free_fn(candidates [m, A, 2], envs [m])``,
-        the expensive slack to everything already in the arena, is evaluated in one pass; only
-        the cheap disk-disk distance is resolved disk by disk.
-        """
-        n, dev = idx.numel(), self.device
-        A = sp.attempts
-        out = torch.full((n, slots, 2), -100.0, device=dev)
-        placed = torch.zeros(n, dtype=torch.bool, device=dev)
-        if count == 0:
-            return out, ~placed
-        todo = torch.arange(n, device=dev)
-        for _ in range(sp.rounds):
-            e, m = idx[todo], todo.numel()
-            cand = self._uniform(m, count * A, torch.full((m,), wall_margin, device=dev), self.arena_size[e] - wall_margin)
-            ok = (free_fn(cand, e) >= 0).view(m, count, A)
-            cand = cand.view(m, count, A, 2)
-            pos = torch.full((m, slots, 2), -100.0, device=dev)
-            good = torch.ones(m, dtype=torch.bool, device=dev)
-            rows = torch.arange(m, device=dev)
-            for j in range(count):
-                okj = ok[:, j]
-                if j:
-                    near = (cand[:, j].unsqueeze(2) - pos[:, :j].unsqueeze(1)).norm(dim=-1).amin(-1)  # [m, A]
-                    okj = okj & (near >= pair_distance)
-                pos[:, j] = cand[rows, j, okj.float().argmax(1)]
-                good &= okj.any(1)
-            out[todo[good]] = pos[good]
-            placed[todo[good]] = True
-            todo = todo[~good]
-            if todo.numel() == 0:
-                break
-        return out, placed
 
     # -- stepping ------------------------------------------------------------------------------
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
@@ -560,10 +346,18 @@ class World:
             moving &= ~hit
         return moving, collided
 
+    def _rand(self, *shape: int) -> Tensor:
+        return torch.rand(*shape, generator=self.generator, device=self.device)
+
     def _fresh_targets(self) -> Tensor:
         """``[B, M, 2]`` random waypoints, 0.5 m from the walls (drawn every sub-step: both backends
         draw them alike, so a seed gives both the same episodes)."""
         return self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5
+
+    def static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
+        """Free distance ``[n, A]`` from points ``[n, A, 2]`` to the static obstacles and walls of
+        the environments ``envs`` (``[n]``)."""
+        return self._static_gap_fn(p, *self._shapes(envs))
 
     def _shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
         """The static shapes and arena size, in the order ``physics.static_gap`` takes them."""
