@@ -92,7 +92,7 @@ def test_compiled_lidar_matches_eager():
     w = full.world
     compiled = w.lidar()
     subset = w.lidar(torch.tensor([1, 5]))
-    w._kernel = w._kernel_subset = beam_kernel
+    w.backend._kernel = w.backend._kernel_subset = beam_kernel
     eager = w.lidar()
     assert torch.allclose(subset, eager[[1, 5]], atol=1e-4)
     assert torch.allclose(compiled, eager, atol=1e-4)
@@ -101,7 +101,8 @@ def test_compiled_lidar_matches_eager():
 def test_sim_compile_auto_compiles_large_batches_and_falls_back_to_eager(monkeypatch):
     """``sim.compile: auto`` (the scenario default): compiled from AUTO_COMPILE_MIN_ENVS arenas,
     eager below; a compiler that fails gives one warning and the same numbers eagerly."""
-    from mrta.envs import make_env, sim
+    from mrta.envs import compiling as sim
+    from mrta.envs import make_env
 
     monkeypatch.delenv("MRTA_SIM_COMPILE", raising=False)
     assert sim.compile_mode("auto", sim.AUTO_COMPILE_MIN_ENVS) == "auto"

@@ -9,7 +9,9 @@ from conftest import MAX, MID, act, empty_env, place
 from torchrl.envs.utils import check_env_specs
 
 from mrta.envs import MultiRobotEnv, load_scenario
-from mrta.envs.pymunk_world import PymunkWorld
+from mrta.envs.pymunk_backend import PymunkBackend
+from mrta.envs.sim import World
+from mrta.envs.torch_backend import TorchBackend
 
 BACKENDS = ("torch", "pymunk")
 
@@ -21,14 +23,14 @@ def pair(**overrides):
 
 def test_backend_is_chosen_by_the_scenario():
     env = empty_env(sim={"backend": "pymunk"})
-    assert isinstance(env.world, PymunkWorld)
-    assert not isinstance(empty_env().world, PymunkWorld)
+    assert isinstance(env.world.backend, PymunkBackend)
+    assert isinstance(empty_env().world.backend, TorchBackend)
 
 
 def test_pymunk_refuses_a_gpu_device():
     spec = load_scenario("single", sim={"backend": "pymunk"})
     with pytest.raises(ValueError, match="pymunk runs on the CPU"):
-        PymunkWorld(spec, 1, device="cuda")
+        World(spec, 1, device="cuda")
 
 
 def test_a_seed_gives_both_backends_the_same_episodes():
@@ -149,7 +151,7 @@ def test_check_env_specs_and_rollout_with_resets():
 def test_debug_picture(tmp_path):
     env = MultiRobotEnv(load_scenario("full", sim={"backend": "pymunk"}, lidar={"beams": 36}), num_envs=1)
     env.reset()
-    ax = env.world.debug_draw(0)
+    ax = env.world.backend.debug_draw(0)
     path = tmp_path / "space.png"
     ax.figure.savefig(path)
     assert path.stat().st_size > 1000

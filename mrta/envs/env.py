@@ -23,11 +23,11 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from mrta.envs.backends import make_world
 from mrta.envs.observation import Observer
 from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
+from mrta.envs.sim import World
 
 ACTION_BINS = 17
 ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))
@@ -69,7 +69,7 @@ class MultiRobotEnv(EnvBase):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.spec = spec
-        self.world = make_world(spec, num_envs, self.device)
+        self.world = World(spec, num_envs, self.device)
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self.R, self.G = spec.robots.slots, spec.goals.slots

@@ -12,65 +12,16 @@ so a stage change never touches an episode in progress.
 
 from __future__ import annotations
 
-import os
-import warnings
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from mrta.envs import physics
-from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
+from mrta.envs.backends import backend_class, make_backend
+from mrta.envs.compiling import compile_mode, compiled
 from mrta.envs.scenario import ScenarioError, ScenarioSpec
 from mrta.envs.spawn import Spawner
-
-FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
-"""inductor options for the beam kernel: by default inductor writes a value read more than 4
-times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
-registers (measured in benchmarks/RESULTS.md)."""
-
-AUTO_COMPILE_MIN_ENVS = 32
-"""``sim.compile: auto`` compiles from this many arenas on (benchmarks/RESULTS.md)."""
-
-
-def compile_mode(setting: bool | str, num_envs: int) -> bool | str:
-    """``sim.compile`` resolved for a world of ``num_envs`` arenas: ``True``, ``False`` or
-    ``"auto"`` (compile, falling back to eager where compiling fails)."""
-    if setting != "auto":
-        return bool(setting)
-    if os.environ.get("MRTA_SIM_COMPILE", "1") == "0" or num_envs < AUTO_COMPILE_MIN_ENVS:
-        return False
-    return "auto"
-
-
-def compiled(fn, mode: bool | str, **options):
-    """``fn`` under ``torch.compile(**options)`` (``True``), as it is (``False``), or, for
-    ``"auto"``, compiled with a fall-back to ``fn`` if compiling fails."""
-    if mode is False:
-        return fn
-    if mode is True:
-        return torch.compile(fn, **options)
-    return _CompiledOrEager(fn, torch.compile(fn, **options))
-
-
-class _CompiledOrEager:
-    """Calls the compiled function; if compiling fails (no C++ compiler, an unsupported
-    platform), warns once and calls the eager one from then on. An error of the function itself
-    is raised again by the eager call."""
-
-    def __init__(self, fn, compiled_fn) -> None:
-        self.fn, self.compiled_fn = fn, compiled_fn
-
-    def __call__(self, *args, **kwargs):
-        if self.compiled_fn is not None:
-            try:
-                return self.compiled_fn(*args, **kwargs)
-            except Exception as e:  # noqa: BLE001 - inductor and dynamo raise many types
-                first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-                warnings.warn(f"sim.compile=auto: torch.compile of {self.fn.__name__} failed "
-                              f"({type(e).__name__}: {first[:200]}); running it eagerly", RuntimeWarning, stacklevel=2)
-                self.compiled_fn = None
-        return self.fn(*args, **kwargs)
 
 
 @dataclass
@@ -98,7 +49,8 @@ class StepEvents:
 
 
 class World:
-    """State and physics of ``B`` independent arenas."""
+    """State and rules of ``B`` independent arenas; motion, contacts and lidar come from its
+    ``backend`` (``sim.backend``: ``mrta.envs.backends``)."""
 
     _RESET_STATE = (
         "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
@@ -113,6 +65,7 @@ class World:
         self.spec = spec
         self.B = num_envs
         self.device = torch.device(device)
+        backend_class(spec.sim.backend, self.device)  # a backend that cannot run there fails first
         self.R, self.G = spec.robots.slots, spec.goals.slots
         self.C, self.S, self.M = spec.circle_slots, spec.box_slots, spec.moving_slots
         self.generator = torch.Generator(device=self.device)
@@ -150,17 +103,9 @@ class World:
         self.pending_id = 0
         self.replay_ids = torch.zeros(0, dtype=torch.long, device=dev)
         self.replay_fraction = 0.0
-        # lidar
-        ang = beam_angles(spec.lidar.beams, device=dev)
-        self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
-        # full batch: one static shape; reset subsets: any size, one dynamic compilation
-        mode = compile_mode(spec.sim.compile, B)
-        self._kernel = compiled(beam_kernel, mode, dynamic=False, options=FUSE_BEAMS)
-        self._kernel_subset = compiled(beam_kernel, mode, dynamic=True, options=FUSE_BEAMS)
-        self._substep = compiled(physics.substep, mode, dynamic=False)
-        self._static_gap_fn = compiled(physics.static_gap, mode, dynamic=True)
-        self._eye = torch.eye(R, dtype=torch.bool, device=dev)
+        self._static_gap_fn = compiled(physics.static_gap, compile_mode(spec.sim.compile, B), dynamic=True)
         self.spawner = Spawner(self)
+        self.backend = make_backend(self)  # last: it may read everything above
 
     # -- stages --------------------------------------------------------------------------------
     def set_stage(
@@ -229,8 +174,8 @@ class World:
         return sid
 
     def sync(self) -> None:
-        """Make the physics follow state tensors that were edited by hand (nothing to do here:
-        the tensors are the state; the pymunk world rebuilds its spaces)."""
+        """Make the backend follow state tensors that were edited by hand."""
+        self.backend.sync()
 
     # -- reset and spawning --------------------------------------------------------------------
     def reset(self, mask: Tensor) -> None:
@@ -248,6 +193,7 @@ class World:
             sid = self.draw_stages(idx.numel())
             for s in sid.unique().tolist():
                 self._reset_stage(idx[sid == s], s)
+        self.backend.reset(idx)
 
     def _reset_stage(self, idx: Tensor, stage_id: int) -> None:
         """New episodes of stage ``stage_id`` in the environments ``idx``."""
@@ -282,7 +228,7 @@ class World:
         acting = self.robot_active & ~self.robot_done
         v = torch.where(acting, v, 0.0)
         w = torch.where(acting, w, 0.0)
-        moving, collided = self._integrate(v, w, acting)
+        moving, collided = self.backend.integrate(v, w, acting)
         cause, struck = self._contact_causes(v, collided)
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
@@ -322,34 +268,14 @@ class World:
         if rows.numel():
             cause[rows], struck[rows] = physics.contact_causes(
                 self.robot_pos[rows], self.robot_yaw[rows], v[rows], collided[rows], self.robot_active[rows],
-                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], *self._shapes(rows),
+                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], *self.static_shapes(rows),
             )
         return cause, struck
-
-    def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
-        """Move robots and moving obstacles through one control period in ``spec.substeps``
-        sub-steps; a robot stops at its first contact. Returns ``[B, R]`` which robots were
-        still moving at the end, and which collided."""
-        n_sub = self.spec.substeps
-        dt = self.spec.episode.control_period / n_sub
-        moving = acting.clone()
-        collided = torch.zeros_like(acting)
-        waypoints = self.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
-        for _ in range(n_sub):
-            fresh = self._fresh_targets() if waypoints else self.mov_target
-            self.robot_pos, self.robot_yaw, self.mov_pos, self.mov_vel, self.mov_target, hit = self._substep(
-                self.robot_pos, self.robot_yaw, v, w, moving, self.robot_active, self.robot_done, self.spec.robots.radius,
-                self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target, fresh,
-                *self._shapes(), dt, waypoints,
-            )
-            collided |= hit
-            moving &= ~hit
-        return moving, collided
 
     def _rand(self, *shape: int) -> Tensor:
         return torch.rand(*shape, generator=self.generator, device=self.device)
 
-    def _fresh_targets(self) -> Tensor:
+    def fresh_targets(self) -> Tensor:
         """``[B, M, 2]`` random waypoints, 0.5 m from the walls (drawn every sub-step: both backends
         draw them alike, so a seed gives both the same episodes)."""
         return self._rand(self.B, self.M, 2) * (self.arena_size.view(-1, 1, 1) - 1.0) + 0.5
@@ -357,9 +283,9 @@ class World:
     def static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
         """Free distance ``[n, A]`` from points ``[n, A, 2]`` to the static obstacles and walls of
         the environments ``envs`` (``[n]``)."""
-        return self._static_gap_fn(p, *self._shapes(envs))
+        return self._static_gap_fn(p, *self.static_shapes(envs))
 
-    def _shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
+    def static_shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
         """The static shapes and arena size, in the order ``physics.static_gap`` takes them."""
         return (
             self.box_pos[envs], self.box_half[envs], self.box_yaw[envs], self.box_active[envs],
@@ -370,25 +296,12 @@ class World:
         """``[B, R]`` active robots touching a wall, an obstacle or another robot right now."""
         hit = physics.robot_hits(
             self.robot_pos, self.robot_active, self.spec.robots.radius, self.mov_pos, self.mov_r, self.mov_active,
-            *self._shapes(),
+            *self.static_shapes(),
         )
         return hit & self.robot_active
 
     # -- sensing -------------------------------------------------------------------------------
     def lidar(self, envs: Tensor | None = None) -> Tensor:
         """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
-        robots), for all environments or those in ``envs``."""
-        sel = slice(None) if envs is None else envs
-        kernel = self._kernel if envs is None else self._kernel_subset
-        rp, ract = self.robot_pos[sel], self.robot_active[sel]
-        centers = torch.cat((self.circ_pos[sel], self.mov_pos[sel], rp), dim=1)
-        radii = torch.cat((self.circ_r[sel], self.mov_r[sel], torch.full_like(rp[..., 0], self.spec.robots.radius)), 1)
-        vis_shape = torch.cat((self.circ_active[sel], self.mov_active[sel], ract), dim=1)  # [b, K]
-        visible = vis_shape.unsqueeze(1).expand(-1, self.R, -1).clone()
-        visible[:, :, -self.R :] &= ~self._eye
-        lid = self.spec.lidar
-        return cast_rays(
-            rp, self.robot_yaw[sel], centers, radii, visible,
-            self.box_pos[sel], self.box_half[sel], self.box_yaw[sel], self.box_active[sel], ract,
-            self.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
-        )
+        robots), for all environments or those in ``envs``, from the backend."""
+        return self.backend.lidar(envs)

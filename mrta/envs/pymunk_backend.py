@@ -1,8 +1,8 @@
-"""The world with contact physics: one ``pymunk.Space`` per arena (``sim.backend: pymunk``).
+"""The pymunk backend (``sim.backend: pymunk``): contact physics, one ``pymunk.Space`` per arena.
 
-``PymunkWorld`` is a ``World`` whose motion, contacts and lidar come from pymunk instead of the
-kinematic tensor code; spawning, goal claiming, episode rules, observations and rewards are the
-torch world's own, so both backends read the same scenario, draw the same episodes from a seed
+``PymunkBackend`` gives a ``World`` its motion, contacts and lidar from pymunk instead of the
+kinematic tensor kernels; spawning, goal claiming, episode rules, observations and rewards are
+the world's own, so both backends read the same scenario, draw the same episodes from a seed
 and produce the same keys. After every step the bodies' poses are copied back into the world's
 tensors, which the rest of the environment reads.
 
@@ -37,8 +37,6 @@ import torch
 from torch import Tensor
 
 from mrta.envs import physics
-from mrta.envs.scenario import ScenarioSpec
-from mrta.envs.sim import World
 
 ROBOT, OBSTACLE, MOVER = 1, 2, 3
 """Collision types."""
@@ -65,36 +63,36 @@ class Arena:
     """Robot slots in contact during the last physics step (filled by the collision handler)."""
 
 
-class PymunkWorld(World):
-    """``World`` stepped by pymunk: see the module docstring."""
+class PymunkBackend:
+    """Steps and senses ``world`` (a ``mrta.envs.sim.World``) with pymunk: see the module docstring."""
 
-    def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
-        if torch.device(device).type != "cpu":
-            raise ValueError(f"sim.backend=pymunk runs on the CPU, got device {device}")
-        self.arenas: list[Arena | None] = [None] * num_envs
-        super().__init__(spec, num_envs, device)
-        ang = np.arange(spec.lidar.beams) * (2 * math.pi / spec.lidar.beams)
-        self._beam_angles = ang
+    DEVICES = ("cpu",)
+    """pymunk steps on the CPU (``backends.backend_class`` refuses other devices)."""
+
+    def __init__(self, world) -> None:
+        self.world = world
+        self.arenas: list[Arena | None] = [None] * world.B
+        self._beam_angles = np.arange(world.spec.lidar.beams) * (2 * math.pi / world.spec.lidar.beams)
 
     # -- building the spaces -------------------------------------------------------------------
-    def reset(self, mask: Tensor) -> None:
-        super().reset(mask)
-        for i in mask.nonzero().flatten().tolist():
+    def reset(self, idx: Tensor) -> None:
+        for i in idx.tolist():
             self.arenas[i] = self._build(i)
 
     def _build(self, i: int) -> Arena:
         """A fresh space holding arena ``i`` exactly as the world's tensors describe it."""
+        world = self.world
         space = pymunk.Space()
         space.collision_slop = 1e-4  # metres: the default 0.1 is a tenth of the arena's units
         arena = Arena(space)
         static = space.static_body
-        L, t = float(self.arena_size[i]), WALL_THICKNESS
+        L, t = float(world.arena_size[i]), WALL_THICKNESS
         corners = [(-t, -t), (L + t, -t), (L + t, L + t), (-t, L + t)]
         shapes: list[pymunk.Shape] = [pymunk.Segment(static, a, b, t) for a, b in zip(corners, corners[1:] + corners[:1], strict=True)]
-        for k in self.circ_active[i].nonzero().flatten().tolist():
-            shapes.append(pymunk.Circle(static, float(self.circ_r[i, k]), tuple(self.circ_pos[i, k].tolist())))
-        for k in self.box_active[i].nonzero().flatten().tolist():
-            (cx, cy), (hx, hy), yaw = self.box_pos[i, k].tolist(), self.box_half[i, k].tolist(), float(self.box_yaw[i, k])
+        for k in world.circ_active[i].nonzero().flatten().tolist():
+            shapes.append(pymunk.Circle(static, float(world.circ_r[i, k]), tuple(world.circ_pos[i, k].tolist())))
+        for k in world.box_active[i].nonzero().flatten().tolist():
+            (cx, cy), (hx, hy), yaw = world.box_pos[i, k].tolist(), world.box_half[i, k].tolist(), float(world.box_yaw[i, k])
             c, s = math.cos(yaw), math.sin(yaw)
             corners_box = [(cx + c * x - s * y, cy + s * x + c * y) for x, y in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy))]
             shapes.append(pymunk.Poly(static, corners_box))
@@ -102,19 +100,19 @@ class PymunkWorld(World):
             shape.collision_type = OBSTACLE
         space.add(*shapes)
 
-        for k in self.mov_active[i].nonzero().flatten().tolist():
+        for k in world.mov_active[i].nonzero().flatten().tolist():
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            body.position = tuple(self.mov_pos[i, k].tolist())
-            shape = pymunk.Circle(body, float(self.mov_r[i, k]))
+            body.position = tuple(world.mov_pos[i, k].tolist())
+            shape = pymunk.Circle(body, float(world.mov_r[i, k]))
             shape.collision_type = MOVER
             space.add(body, shape)
             arena.movers[k] = body
 
-        radius = self.spec.robots.radius
-        for r in self.robot_active[i].nonzero().flatten().tolist():
+        radius = world.spec.robots.radius
+        for r in world.robot_active[i].nonzero().flatten().tolist():
             body = pymunk.Body(ROBOT_MASS, pymunk.moment_for_circle(ROBOT_MASS, 0, radius))
-            body.position = tuple(self.robot_pos[i, r].tolist())
-            body.angle = float(self.robot_yaw[i, r])
+            body.position = tuple(world.robot_pos[i, r].tolist())
+            body.angle = float(world.robot_yaw[i, r])
             shape = pymunk.Circle(body, radius)
             shape.collision_type = ROBOT
             shape.filter = pymunk.ShapeFilter(group=r + 1)  # its own lidar rays pass through it
@@ -137,29 +135,30 @@ class PymunkWorld(World):
         return arena
 
     # -- stepping ------------------------------------------------------------------------------
-    def _integrate(self, v: Tensor, w: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
+    def integrate(self, v: Tensor, omega: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
         """One control period: ``spec.substeps`` world sub-steps of ``sim.pymunk_steps`` physics
         steps each; a robot's command stops at its first contact, as in the torch backend."""
-        spec = self.spec
+        world = self.world
+        spec = world.spec
         n_sub, k = spec.substeps, spec.sim.pymunk_steps
         dt = spec.episode.control_period / n_sub
         h = dt / k
         moving, collided = acting.clone(), torch.zeros_like(acting)
         waypoints = spec.moving_obstacles.motion == "waypoints"
-        v_np, w_np = v.numpy().astype(float), w.numpy().astype(float)
+        v_np, w_np = v.numpy().astype(float), omega.numpy().astype(float)
         move = moving.numpy().copy()
         stopped = np.zeros(move.shape, dtype=bool)
-        pos, yaw = self.robot_pos.numpy().astype(float), self.robot_yaw.numpy().astype(float)
+        pos, yaw = world.robot_pos.numpy().astype(float), world.robot_yaw.numpy().astype(float)
         for j in range(n_sub):
             # Moving obstacles: the scripted paths of the torch backend, computed for all arenas
             # at once, then followed at constant velocity over this sub-step's physics steps.
-            fresh = self._fresh_targets() if waypoints else self.mov_target
-            old_mov = self.mov_pos.numpy().astype(float)
-            self.mov_pos, self.mov_vel, self.mov_target = physics.move_obstacles(
-                self.mov_pos, self.mov_vel, self.mov_r, self.mov_active, self.mov_target, fresh, self.robot_pos,
-                self.robot_active & self.robot_done, spec.robots.radius, *self._shapes(), dt, waypoints,
+            fresh = world.fresh_targets() if waypoints else world.mov_target
+            old_mov = world.mov_pos.numpy().astype(float)
+            world.mov_pos, world.mov_vel, world.mov_target = physics.move_obstacles(
+                world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh, world.robot_pos,
+                world.robot_active & world.robot_done, spec.robots.radius, *world.static_shapes(), dt, waypoints,
             )
-            new_mov = self.mov_pos.numpy().astype(float)
+            new_mov = world.mov_pos.numpy().astype(float)
             for i, arena in enumerate(self.arenas):
                 for m, body in arena.movers.items():
                     body.position = tuple(old_mov[i, m])
@@ -192,16 +191,17 @@ class PymunkWorld(World):
                 for r, (body, _) in arena.robots.items():
                     pos[i, r] = body.position
                     yaw[i, r] = body.angle
-        self.robot_pos = torch.as_tensor(pos, dtype=torch.float32)
-        self.robot_yaw = torch.as_tensor(np.remainder(yaw + math.pi, 2 * math.pi) - math.pi, dtype=torch.float32)
+        world.robot_pos = torch.as_tensor(pos, dtype=torch.float32)
+        world.robot_yaw = torch.as_tensor(np.remainder(yaw + math.pi, 2 * math.pi) - math.pi, dtype=torch.float32)
         moving &= torch.as_tensor(move)
         return moving, collided
 
     # -- sensing -------------------------------------------------------------------------------
     def lidar(self, envs: Tensor | None = None) -> Tensor:
-        lid = self.spec.lidar
-        idx = range(self.B) if envs is None else envs.tolist()
-        out = np.zeros((len(idx), self.R, lid.beams), dtype=np.float32)
+        world = self.world
+        lid = world.spec.lidar
+        idx = range(world.B) if envs is None else envs.tolist()
+        out = np.zeros((len(idx), world.R, lid.beams), dtype=np.float32)
         reach = lid.range_max
         for n, i in enumerate(idx):
             arena = self.arenas[i]
@@ -215,7 +215,7 @@ class PymunkWorld(World):
                 for b, end in enumerate(ends):
                     hit = query((x, y), end, 0.0, filt)
                     row[b] = reach if hit is None else hit.alpha * reach
-        active = self.robot_active[list(idx)].numpy()
+        active = world.robot_active[list(idx)].numpy()
         ranges = np.where(active[..., None], np.clip(out, lid.range_min, lid.range_max), 0.0)
         return torch.as_tensor(ranges, dtype=torch.float32)
 
@@ -223,12 +223,13 @@ class PymunkWorld(World):
     def debug_draw(self, env_index: int = 0, ax=None):
         """Draw arena ``env_index``'s space with ``pymunk.matplotlib_util.DrawOptions`` (robots blue,
         moving obstacles green, static shapes grey) and its goals as red crosses; returns the axes."""
+        world = self.world
         from matplotlib.figure import Figure
         from pymunk.matplotlib_util import DrawOptions
 
         if ax is None:
             ax = Figure(figsize=(5, 5)).add_subplot()
-        L = float(self.arena_size[env_index])
+        L = float(world.arena_size[env_index])
         ax.set_xlim(-0.1, L + 0.1)
         ax.set_ylim(-0.1, L + 0.1)
         ax.set_aspect("equal")
@@ -237,10 +238,11 @@ class PymunkWorld(World):
             options = DrawOptions(ax)
         options.flags = DrawOptions.DRAW_SHAPES  # joints and contact points are drawn in pixel sizes
         self.arenas[env_index].space.debug_draw(options)
-        goals = self.goal_pos[env_index][self.goal_active[env_index]].numpy()
+        goals = world.goal_pos[env_index][world.goal_active[env_index]].numpy()
         ax.plot(goals[:, 0], goals[:, 1], "x", color="tab:red", markersize=8, label="goals (not bodies)")
-        ax.set_title(f"pymunk space, arena {env_index}, t = {float(self.time[env_index]):.1f} s")
+        ax.set_title(f"pymunk space, arena {env_index}, t = {float(world.time[env_index]):.1f} s")
         return ax
 
     def sync(self) -> None:
-        self.arenas = [self._build(i) for i in range(self.B)]
+        world = self.world
+        self.arenas = [self._build(i) for i in range(world.B)]

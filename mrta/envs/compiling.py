@@ -1,0 +1,52 @@
+"""``sim.compile``: the simulator's pure kernels under ``torch.compile``, eager, or compiled with
+a fall-back to eager (``auto``)."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import torch
+
+AUTO_COMPILE_MIN_ENVS = 32
+"""``sim.compile: auto`` compiles from this many arenas on (benchmarks/RESULTS.md)."""
+
+
+def compile_mode(setting: bool | str, num_envs: int) -> bool | str:
+    """``sim.compile`` resolved for a world of ``num_envs`` arenas: ``True``, ``False`` or
+    ``"auto"`` (compile, falling back to eager where compiling fails)."""
+    if setting != "auto":
+        return bool(setting)
+    if os.environ.get("MRTA_SIM_COMPILE", "1") == "0" or num_envs < AUTO_COMPILE_MIN_ENVS:
+        return False
+    return "auto"
+
+
+def compiled(fn, mode: bool | str, **options):
+    """``fn`` under ``torch.compile(**options)`` (``True``), as it is (``False``), or, for
+    ``"auto"``, compiled with a fall-back to ``fn`` if compiling fails."""
+    if mode is False:
+        return fn
+    if mode is True:
+        return torch.compile(fn, **options)
+    return _CompiledOrEager(fn, torch.compile(fn, **options))
+
+
+class _CompiledOrEager:
+    """Calls the compiled function; if compiling fails (no C++ compiler, an unsupported
+    platform), warns once and calls the eager one from then on. An error of the function itself
+    is raised again by the eager call."""
+
+    def __init__(self, fn, compiled_fn) -> None:
+        self.fn, self.compiled_fn = fn, compiled_fn
+
+    def __call__(self, *args, **kwargs):
+        if self.compiled_fn is not None:
+            try:
+                return self.compiled_fn(*args, **kwargs)
+            except Exception as e:  # noqa: BLE001 - inductor and dynamo raise many types
+                first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+                warnings.warn(f"sim.compile=auto: torch.compile of {self.fn.__name__} failed "
+                              f"({type(e).__name__}: {first[:200]}); running it eagerly", RuntimeWarning, stacklevel=2)
+                self.compiled_fn = None
+        return self.fn(*args, **kwargs)

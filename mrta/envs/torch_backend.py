@@ -1,0 +1,83 @@
+"""The torch backend (``sim.backend: torch``): the world's motion, contacts and lidar as batched
+tensor kernels (``mrta.envs.physics``, ``mrta.envs.lidar``), compiled per ``sim.compile``.
+
+Kinematic: a robot follows its command exactly until its first contact, where it stops; moving
+obstacles follow their scripted paths. No Python loop over arenas or robots.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from mrta.envs import physics
+from mrta.envs.compiling import compile_mode, compiled
+from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
+
+FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
+"""inductor options for the beam kernel: by default inductor writes a value read more than 4
+times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
+registers (measured in benchmarks/RESULTS.md)."""
+
+
+class TorchBackend:
+    """Steps and senses every arena of ``world`` (a ``mrta.envs.sim.World``) at once."""
+
+    def __init__(self, world) -> None:
+        self.world = world
+        spec, B, dev = world.spec, world.B, world.device
+        ang = beam_angles(spec.lidar.beams, device=dev)
+        self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
+        self._eye = torch.eye(world.R, dtype=torch.bool, device=dev)
+        # full batch: one static shape; reset subsets: any size, one dynamic compilation
+        mode = compile_mode(spec.sim.compile, B)
+        self._kernel = compiled(beam_kernel, mode, dynamic=False, options=FUSE_BEAMS)
+        self._kernel_subset = compiled(beam_kernel, mode, dynamic=True, options=FUSE_BEAMS)
+        self._substep = compiled(physics.substep, mode, dynamic=False)
+
+    def reset(self, idx: Tensor) -> None:
+        """Nothing to rebuild: the world's tensors are the state."""
+
+    def sync(self) -> None:
+        """Nothing to rebuild: the world's tensors are the state."""
+
+    def integrate(self, v: Tensor, omega: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
+        """Move robots and moving obstacles through one control period in ``spec.substeps``
+        sub-steps; a robot stops at its first contact. Returns ``[B, R]`` which robots were
+        still moving at the end, and which collided."""
+        world = self.world
+        n_sub = world.spec.substeps
+        dt = world.spec.episode.control_period / n_sub
+        moving = acting.clone()
+        collided = torch.zeros_like(acting)
+        waypoints = world.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
+        for _ in range(n_sub):
+            fresh = world.fresh_targets() if waypoints else world.mov_target
+            world.robot_pos, world.robot_yaw, world.mov_pos, world.mov_vel, world.mov_target, hit = self._substep(
+                world.robot_pos, world.robot_yaw, v, omega, moving, world.robot_active, world.robot_done, world.spec.robots.radius,
+                world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh,
+                *world.static_shapes(), dt, waypoints,
+            )
+            collided |= hit
+            moving &= ~hit
+        return moving, collided
+
+
+    def lidar(self, envs: Tensor | None = None) -> Tensor:
+        """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
+        robots), for all environments or those in ``envs``."""
+        world = self.world
+        sel = slice(None) if envs is None else envs
+        kernel = self._kernel if envs is None else self._kernel_subset
+        rp, ract = world.robot_pos[sel], world.robot_active[sel]
+        centers = torch.cat((world.circ_pos[sel], world.mov_pos[sel], rp), dim=1)
+        radii = torch.cat((world.circ_r[sel], world.mov_r[sel], torch.full_like(rp[..., 0], world.spec.robots.radius)), 1)
+        vis_shape = torch.cat((world.circ_active[sel], world.mov_active[sel], ract), dim=1)  # [b, K]
+        visible = vis_shape.unsqueeze(1).expand(-1, world.R, -1).clone()
+        visible[:, :, -world.R :] &= ~self._eye
+        lid = world.spec.lidar
+        return cast_rays(
+            rp, world.robot_yaw[sel], centers, radii, visible,
+            world.box_pos[sel], world.box_half[sel], world.box_yaw[sel], world.box_active[sel], ract,
+            world.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
+        )
