@@ -7,27 +7,37 @@ the compiled version when ``sim.compile`` is on and the same function eagerly ot
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor
 
 from mrta.envs.geometry import box_sdf, circle_sdf, masked_min, wall_gap
 
 
+class StaticShapes(NamedTuple):
+    """An arena's static obstacles and size, batched (``[B, S, ...]`` boxes, ``[B, C, ...]``
+    cylinders, ``[B]`` sizes): one argument instead of eight that a swap would silently mix."""
+
+    box_pos: Tensor
+    box_half: Tensor
+    box_yaw: Tensor
+    box_active: Tensor
+    circ_pos: Tensor
+    circ_r: Tensor
+    circ_active: Tensor
+    arena_size: Tensor
+
+
 def static_gap(
     p: Tensor,
-    box_pos: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_active: Tensor,
-    circ_pos: Tensor,
-    circ_r: Tensor,
-    circ_active: Tensor,
-    arena_size: Tensor,
+    statics: StaticShapes,
 ) -> Tensor:
     """Free distance ``[B, P]`` from points to the nearest static obstacle or wall."""
-    g_box = masked_min(box_sdf(p, box_pos, box_half, box_yaw)[0], box_active.unsqueeze(1))
-    g_circ = masked_min(circle_sdf(p, circ_pos, circ_r)[0], circ_active.unsqueeze(1))
-    return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, arena_size))
+    st = statics
+    g_box = masked_min(box_sdf(p, st.box_pos, st.box_half, st.box_yaw)[0], st.box_active.unsqueeze(1))
+    g_circ = masked_min(circle_sdf(p, st.circ_pos, st.circ_r)[0], st.circ_active.unsqueeze(1))
+    return torch.minimum(torch.minimum(g_box, g_circ), wall_gap(p, st.arena_size))
 
 
 def move_obstacles(
@@ -40,14 +50,7 @@ def move_obstacles(
     parked_pos: Tensor,
     parked: Tensor,
     robot_radius: float,
-    box_pos: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_active: Tensor,
-    circ_pos: Tensor,
-    circ_r: Tensor,
-    circ_active: Tensor,
-    arena_size: Tensor,
+    statics: StaticShapes,
     dt: float,
     waypoints: bool,
 ) -> tuple[Tensor, Tensor, Tensor]:
@@ -67,14 +70,15 @@ def move_obstacles(
         to = mov_target - mov_pos
         mov_vel = to / to.norm(dim=-1, keepdim=True).clamp_min(1e-6) * speed
     pos = mov_pos + mov_vel * dt * act
-    sdf_b, n_b = box_sdf(pos, box_pos, box_half, box_yaw)
-    sdf_c, n_c = circle_sdf(pos, circ_pos, circ_r)
+    st = statics
+    sdf_b, n_b = box_sdf(pos, st.box_pos, st.box_half, st.box_yaw)
+    sdf_c, n_c = circle_sdf(pos, st.circ_pos, st.circ_r)
     sdf_r, n_r = circle_sdf(pos, parked_pos, torch.full_like(parked_pos[..., 0], robot_radius))
     sdf_m, n_m = circle_sdf(pos, mov_pos, mov_r)
     not_self = ~torch.eye(M, dtype=torch.bool, device=pos.device)
     sdf = torch.cat((
-        torch.where(box_active.unsqueeze(1), sdf_b, torch.inf),
-        torch.where(circ_active.unsqueeze(1), sdf_c, torch.inf),
+        torch.where(st.box_active.unsqueeze(1), sdf_b, torch.inf),
+        torch.where(st.circ_active.unsqueeze(1), sdf_c, torch.inf),
         torch.where(parked.unsqueeze(1), sdf_r, torch.inf),
         torch.where(mov_active.unsqueeze(1) & not_self, sdf_m, torch.inf),
     ), dim=2) - mov_r.unsqueeze(-1)
@@ -87,7 +91,7 @@ def move_obstacles(
     vel = torch.where(touch.unsqueeze(-1) & (vn < 0), mov_vel - 2 * vn * normal, mov_vel)
     pos = torch.where(touch.unsqueeze(-1), pos - depth.clamp_max(0).unsqueeze(-1) * normal, pos)
     lo = mov_r.unsqueeze(-1)
-    hi = arena_size.view(-1, 1, 1) - lo
+    hi = st.arena_size.view(-1, 1, 1) - lo
     vel = torch.where(pos < lo, vel.abs(), torch.where(pos > hi, -vel.abs(), vel))
     wall = ((pos < lo) | (pos > hi)).any(-1)
     pos = torch.minimum(torch.maximum(pos, lo), hi)
@@ -104,17 +108,10 @@ def robot_hits(
     mov_pos: Tensor,
     mov_r: Tensor,
     mov_active: Tensor,
-    box_pos: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_active: Tensor,
-    circ_pos: Tensor,
-    circ_r: Tensor,
-    circ_active: Tensor,
-    arena_size: Tensor,
+    statics: StaticShapes,
 ) -> Tensor:
     """``[B, R]`` robots overlapping a wall, a static or moving obstacle or another active robot."""
-    gap = static_gap(robot_pos, box_pos, box_half, box_yaw, box_active, circ_pos, circ_r, circ_active, arena_size)
+    gap = static_gap(robot_pos, statics)
     dm = masked_min(circle_sdf(robot_pos, mov_pos, mov_r)[0], mov_active.unsqueeze(1))
     dr = (robot_pos.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1)
     R = robot_pos.shape[1]
@@ -135,14 +132,7 @@ def kind_gaps(
     mov_pos: Tensor,
     mov_r: Tensor,
     mov_active: Tensor,
-    box_pos: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_active: Tensor,
-    circ_pos: Tensor,
-    circ_r: Tensor,
-    circ_active: Tensor,
-    arena_size: Tensor,
+    statics: StaticShapes,
 ) -> Tensor:
     """``[B, R, 4]`` free distance from a robot disc centred at ``p[:, r]`` to the nearest other
     robot, moving obstacle, static obstacle and wall (the order of ``CONTACT_CAUSES[1:]``)."""
@@ -150,15 +140,16 @@ def kind_gaps(
     others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=p.device)
     d_robot = masked_min((p.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1), others) - 2 * robot_radius
     d_mov = masked_min(circle_sdf(p, mov_pos, mov_r)[0], mov_active.unsqueeze(1)) - robot_radius
-    g_box = masked_min(box_sdf(p, box_pos, box_half, box_yaw)[0], box_active.unsqueeze(1))
-    g_circ = masked_min(circle_sdf(p, circ_pos, circ_r)[0], circ_active.unsqueeze(1))
+    st = statics
+    g_box = masked_min(box_sdf(p, st.box_pos, st.box_half, st.box_yaw)[0], st.box_active.unsqueeze(1))
+    g_circ = masked_min(circle_sdf(p, st.circ_pos, st.circ_r)[0], st.circ_active.unsqueeze(1))
     d_static = torch.minimum(g_box, g_circ) - robot_radius
-    return torch.stack((d_robot, d_mov, d_static, wall_gap(p, arena_size) - robot_radius), dim=-1)
+    return torch.stack((d_robot, d_mov, d_static, wall_gap(p, st.arena_size) - robot_radius), dim=-1)
 
 
 def contact_causes(
     robot_pos: Tensor, robot_yaw: Tensor, v: Tensor, collided: Tensor, robot_active: Tensor, robot_radius: float,
-    mov_pos: Tensor, mov_r: Tensor, mov_active: Tensor, *shapes: Tensor,
+    mov_pos: Tensor, mov_r: Tensor, mov_active: Tensor, statics: StaticShapes,
 ) -> tuple[Tensor, Tensor]:
     """What each robot in ``collided`` (``[B, R]``) touched and whether it was struck.
 
@@ -167,7 +158,7 @@ def contact_causes(
     its heading) did not close the gap to what it touched, i.e. it stood still or moved away
     and was hit; otherwise it drove into it.
     """
-    args = (robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, *shapes)
+    args = (robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, statics)
     gaps = kind_gaps(robot_pos, *args)
     kind = gaps.argmin(-1, keepdim=True)  # [B, R, 1]
     step = 1e-3 * torch.sign(v).unsqueeze(-1) * torch.stack((robot_yaw.cos(), robot_yaw.sin()), -1)
@@ -192,14 +183,7 @@ def substep(
     mov_active: Tensor,
     mov_target: Tensor,
     fresh_target: Tensor,
-    box_pos: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_active: Tensor,
-    circ_pos: Tensor,
-    circ_r: Tensor,
-    circ_active: Tensor,
-    arena_size: Tensor,
+    statics: StaticShapes,
     dt: float,
     waypoints: bool,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
@@ -208,7 +192,6 @@ def substep(
     Returns the new robot positions and headings, moving-obstacle positions, velocities and
     targets, and ``[B, R]`` which robots touch a wall, an obstacle or another robot.
     """
-    shapes = (box_pos, box_half, box_yaw, box_active, circ_pos, circ_r, circ_active, arena_size)
     # unicycle, midpoint rule
     turn = w * dt * moving
     half = robot_yaw + 0.5 * turn
@@ -217,7 +200,7 @@ def substep(
     robot_yaw = torch.remainder(robot_yaw + turn + torch.pi, 2 * torch.pi) - torch.pi
     mov_pos, mov_vel, mov_target = move_obstacles(
         mov_pos, mov_vel, mov_r, mov_active, mov_target, fresh_target, robot_pos, robot_active & robot_done,
-        robot_radius, *shapes, dt, waypoints,
+        robot_radius, statics, dt, waypoints,
     )
-    hit = robot_hits(robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, *shapes)
+    hit = robot_hits(robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, statics)
     return robot_pos, robot_yaw, mov_pos, mov_vel, mov_target, hit & moving

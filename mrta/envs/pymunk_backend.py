@@ -156,7 +156,7 @@ class PymunkBackend:
             old_mov = world.mov_pos.numpy().astype(float)
             world.mov_pos, world.mov_vel, world.mov_target = physics.move_obstacles(
                 world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh, world.robot_pos,
-                world.robot_active & world.robot_done, spec.robots.radius, *world.static_shapes(), dt, waypoints,
+                world.robot_active & world.robot_done, spec.robots.radius, world.static_shapes(), dt, waypoints,
             )
             new_mov = world.mov_pos.numpy().astype(float)
             for i, arena in enumerate(self.arenas):

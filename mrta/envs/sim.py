@@ -268,7 +268,7 @@ class World:
         if rows.numel():
             cause[rows], struck[rows] = physics.contact_causes(
                 self.robot_pos[rows], self.robot_yaw[rows], v[rows], collided[rows], self.robot_active[rows],
-                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], *self.static_shapes(rows),
+                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], self.static_shapes(rows),
             )
         return cause, struck
 
@@ -283,11 +283,11 @@ class World:
     def static_gap(self, p: Tensor, envs: Tensor) -> Tensor:
         """Free distance ``[n, A]`` from points ``[n, A, 2]`` to the static obstacles and walls of
         the environments ``envs`` (``[n]``)."""
-        return self._static_gap_fn(p, *self.static_shapes(envs))
+        return self._static_gap_fn(p, self.static_shapes(envs))
 
-    def static_shapes(self, envs: Tensor | slice = slice(None)) -> tuple[Tensor, ...]:
-        """The static shapes and arena size, in the order ``physics.static_gap`` takes them."""
-        return (
+    def static_shapes(self, envs: Tensor | slice = slice(None)) -> physics.StaticShapes:
+        """The static obstacles and arena size of all environments or of ``envs``."""
+        return physics.StaticShapes(
             self.box_pos[envs], self.box_half[envs], self.box_yaw[envs], self.box_active[envs],
             self.circ_pos[envs], self.circ_r[envs], self.circ_active[envs], self.arena_size[envs],
         )
@@ -296,7 +296,7 @@ class World:
         """``[B, R]`` active robots touching a wall, an obstacle or another robot right now."""
         hit = physics.robot_hits(
             self.robot_pos, self.robot_active, self.spec.robots.radius, self.mov_pos, self.mov_r, self.mov_active,
-            *self.static_shapes(),
+            self.static_shapes(),
         )
         return hit & self.robot_active
 

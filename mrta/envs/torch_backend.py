@@ -56,7 +56,7 @@ class TorchBackend:
             world.robot_pos, world.robot_yaw, world.mov_pos, world.mov_vel, world.mov_target, hit = self._substep(
                 world.robot_pos, world.robot_yaw, v, omega, moving, world.robot_active, world.robot_done, world.spec.robots.radius,
                 world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh,
-                *world.static_shapes(), dt, waypoints,
+                world.static_shapes(), dt, waypoints,
             )
             collided |= hit
             moving &= ~hit
