@@ -115,3 +115,19 @@ def test_moving_obstacle_bounces_off_walls_and_obstacles():
     assert max(xs) <= 5.0 - 0.2 + 1e-6  # never through the east wall
     assert min(xs) >= 2.0 + 0.3 + 0.2 - 0.06  # reflected by the cylinder, at most one step deep
     assert env.world.mov_vel[0, 0].norm().item() == pytest.approx(0.5, rel=1e-5)
+
+
+def test_episode_collision_cause_keeps_what_each_robot_first_hit_until_the_episode_ends():
+    """Under end_agent a crashed robot parks and the episode goes on: its step-wise
+    collision_cause returns to 0, the latched episode_collision_cause keeps "wall" (what
+    training statistics and evaluation count) until the next reset clears it."""
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, episode={"collision_rule": "end_agent"})
+    place(env, robots=[(0.5, 2.5, math.pi), (2.5, 2.5, 0.0)], goals=[(4.0, 4.5), (4.5, 0.5)])
+    k, nxt = drive_until(env)
+    assert k is not None and not nxt["done"].any()
+    wall = CONTACT_CAUSES.index("wall")
+    assert nxt["agents", "episode_collision_cause"][0, :2, 0].tolist() == [wall, 0]
+    nxt = step(env, MID, MID)
+    assert nxt["agents", "collision_cause"][0, 0, 0].item() == 0  # parked: no new contact
+    assert nxt["agents", "episode_collision_cause"][0, :2, 0].tolist() == [wall, 0]
+    assert env.reset()["agents", "episode_collision_cause"].eq(0).all()

@@ -9,7 +9,9 @@ Actions are two categorical indices per robot, ``("agents", "action", "linear")`
 ``("agents", "action", "angular")``, each in ``[0, bins)`` and mapped to velocities by
 ``bin_speeds``. ``("agents", "collision_cause")`` says what a colliding robot touched (a code
 into ``CONTACT_CAUSES``) and ``("agents", "collision_struck")`` whether it was hit while
-standing or moving away rather than driving into it. At the root, ``success`` says the episode
+standing or moving away rather than driving into it; ``("agents", "episode_collision_cause")``
+holds what each robot first hit since its episode started (0: nothing), the one per-robot
+collision breakdown of training statistics and evaluation. At the root, ``success`` says the episode
 was won and ``episode_collision`` that some robot collided since it started (the one collision
 definition of training statistics, the curriculum and evaluation).
 """
@@ -99,6 +101,7 @@ class MultiRobotEnv(EnvBase):
             slot_active=flag(R, 1),
             collision=flag(R, 1),
             collision_cause=Categorical(len(CONTACT_CAUSES), shape=(B, R, 1), dtype=torch.int64, device=dev),
+            episode_collision_cause=Categorical(len(CONTACT_CAUSES), shape=(B, R, 1), dtype=torch.int64, device=dev),
             collision_struck=flag(R, 1),
             reached_goal=flag(R, 1),
             at_claimed_goal=flag(R, 1),
@@ -339,6 +342,7 @@ class MultiRobotEnv(EnvBase):
                 "active": (w.robot_active & ~w.robot_done).unsqueeze(-1),
                 "slot_active": w.robot_active.unsqueeze(-1),
                 "claimed_goal": claimed_goal.unsqueeze(-1),
+                "episode_collision_cause": w.robot_cause.unsqueeze(-1),
             },
             batch_size=(B, R),
         )

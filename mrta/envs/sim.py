@@ -56,7 +56,7 @@ class World:
         "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
         "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
         "mov_pos", "mov_vel", "mov_target", "mov_r", "mov_active", "time", "episodes_since_layout",
-        "last_success", "episode_collision", "has_layout", "arena_size", "t_max", "end_episode", "tolerance",
+        "last_success", "episode_collision", "robot_cause", "has_layout", "arena_size", "t_max", "end_episode", "tolerance",
         "stage_id",
     )
     """State that ``reset`` writes in place (and therefore copies first)."""
@@ -92,6 +92,7 @@ class World:
         self.episodes_since_layout = z(B, dtype=torch.long)
         self.last_success = z(B, dtype=torch.bool)
         self.episode_collision = z(B, dtype=torch.bool)  # some robot collided since the episode started
+        self.robot_cause = z(B, R, dtype=torch.long)  # what each robot first hit this episode (CONTACT_CAUSES)
         self.has_layout = z(B, dtype=torch.bool)
         # per-environment stage parameters, copied from the pending stage at reset
         self.arena_size = torch.full((B,), spec.arena.size, device=dev)
@@ -220,6 +221,7 @@ class World:
         self.time[idx] = 0.0
         self.last_success[idx] = False
         self.episode_collision[idx] = False
+        self.robot_cause[idx] = 0
 
     # -- stepping ------------------------------------------------------------------------------
     def step(self, v: Tensor, w: Tensor) -> StepEvents:
@@ -257,6 +259,7 @@ class World:
         truncated = (self.time >= self.t_max - 1e-6) & ~terminated
         self.last_success = success
         self.episode_collision = self.episode_collision | collided.any(-1)
+        self.robot_cause = torch.where((self.robot_cause == 0) & collided, cause, self.robot_cause)
         return StepEvents(acting, collided, cause, struck, claimed, occupied, success, terminated, truncated)
 
     def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:

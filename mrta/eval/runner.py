@@ -133,7 +133,7 @@ def run_episodes(
             done = nxt["done"].view(-1).cpu().numpy()
             reached = nxt["agents", "reached_goal"].squeeze(-1).cpu().numpy()
             collided = nxt["agents", "collision"].squeeze(-1).cpu().numpy()
-            cause = nxt["agents", "collision_cause"].squeeze(-1).cpu().numpy()
+            cause = nxt["agents", "episode_collision_cause"].squeeze(-1).cpu().numpy()  # latched by the env
             struck = nxt["agents", "collision_struck"].squeeze(-1).cpu().numpy()
             at_claimed = nxt["agents", "at_claimed_goal"].squeeze(-1).cpu().numpy()
             t_now = snap["time"]
@@ -148,7 +148,7 @@ def run_episodes(
                 b["arrival"][hit] = t_now[i]
                 crash = collided[i, :R] & np.isnan(b["collision"])
                 b["collision"][crash] = t_now[i]
-                b["cause"][crash] = cause[i, :R][crash]
+                b["cause"] = cause[i, :R].copy()
                 b["struck"][crash] = struck[i, :R][crash]
                 b["occupied"] += int((at_claimed[i, :R] & ~b["at_goal"]).sum())
                 b["at_goal"] = at_claimed[i, :R].copy()

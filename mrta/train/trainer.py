@@ -70,7 +70,7 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
         out["episodes"] = n
         for name in ("success_rate", "collision_rate", "timeout_rate"):
             out[name] = float(outcomes.measure(name).mean())
-        cause = nxt["agents", "collision_cause"].squeeze(-1)[done]  # [n, R] what each robot hit at the end
+        cause = nxt["agents", "episode_collision_cause"].squeeze(-1)[done]  # [n, R] what each robot first hit
         for code, name in enumerate(CONTACT_CAUSES[1:], start=1):
             out[f"collision/{name}"] = float((cause == code).any(-1).float().mean())
         ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
