@@ -116,11 +116,11 @@ def push_stage(collector, stage: dict[str, Any]) -> None:
     collector.map_fn("env.base_env.set_stage", list_of_kwargs=[stage] * _num_workers(collector))
 
 
-def batches(collector) -> Iterator:
-    """Iterate ``collector``; on Ray, an actor that died raises ``mrta.collectors.ray.WorkerDied``."""
-    if type(collector).__name__ != "RayCollector":
-        yield from collector
-        return
+def batches(collector, backend: str) -> Iterator:
+    """Iterate ``collector`` of ``backend``; on Ray, an actor that died raises
+    ``mrta.collectors.ray.WorkerDied`` instead of Ray's own error."""
+    if backend != "ray":
+        return iter(collector)
     from mrta.collectors.ray import batches as ray_batches
 
-    yield from ray_batches(collector)
+    return ray_batches(collector)

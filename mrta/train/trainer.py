@@ -419,7 +419,7 @@ class Trainer:
         saved_handlers = self._stop_on_signals()
         t_last = t_wait = time.perf_counter()
         try:
-            for data in batches(self.collector):
+            for data in batches(self.collector, self.backend):
                 data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
                 data = data.to(self.device)  # Ray actors collect on CPU for a learner anywhere
                 t_data = time.perf_counter()
