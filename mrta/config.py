@@ -20,6 +20,13 @@ class ConfigError(ValueError):
     """A configuration key is unknown, of the wrong type, or out of range."""
 
 
+def first_line(e: BaseException) -> str:
+    """The first line of ``e``'s message (its type's name if it has none): what a one-line
+    error message quotes of an exception from a library."""
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
 def load_yaml(path: str | Path, what: str) -> dict[str, Any]:
     """The mapping in the YAML file ``path`` (a ``what``: preset, scenario, curriculum), or a
     ``ConfigError`` of one line naming the file and what is wrong: missing, a directory,

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 # scenarios default to sim.compile=auto; the suite builds hundreds of short-lived environments,
 # which compiling would slow down: they run eagerly unless a test asks for compile=true
@@ -86,3 +91,19 @@ def step(env: MultiRobotEnv, linear=MID, angular=MID):
 @pytest.fixture
 def pi():
     return math.pi
+
+
+def train_then_sigterm(args: list[str], run_dir: Path) -> tuple[int, str, str]:
+    """Run ``scripts/train.py args`` in a child process, SIGTERM it once its first iteration is
+    logged under ``run_dir``; returns its exit status, stdout and stderr."""
+    script = Path(__file__).resolve().parents[1] / "scripts" / "train.py"
+    proc = subprocess.Popen([sys.executable, str(script), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    fps = run_dir / "logs" / "scalars" / "train" / "fps.csv"
+    deadline = time.time() + 240
+    while not fps.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    assert fps.exists(), proc.communicate()[1]
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, out, err

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import time
 
 import pytest
 import torch
+from conftest import train_then_sigterm
 
 ray = pytest.importorskip("ray")
 
@@ -66,18 +66,10 @@ def raylets() -> int:
 
 def test_sigterm_on_ray_ends_the_run_with_a_checkpoint_and_ray_shut_down(tmp_path):
     before = raylets()
-    proc = subprocess.Popen([sys.executable, "scripts/train.py", *SMOKE, f"runs_dir={tmp_path}", "exp_name=t",
-                             "collector.total_frames=100000000", "checkpoint.every_frames=100000000"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    fps = tmp_path / "t" / "logs" / "scalars" / "train" / "fps.csv"
-    deadline = time.time() + 240
-    while not fps.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    assert fps.exists(), proc.communicate()[1]
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0 and "stopped by SIGTERM" in out, err
+    returncode, out, err = train_then_sigterm(
+        [*SMOKE, f"runs_dir={tmp_path}", "exp_name=t", "collector.total_frames=100000000",
+         "checkpoint.every_frames=100000000"], tmp_path / "t")
+    assert returncode == 0 and "stopped by SIGTERM" in out, err
     frames = load(tmp_path / "t" / "checkpoints" / "last.pt")["counters"]["frames"]
     assert frames >= 256 and frames % 256 == 0
     deadline = time.time() + 30

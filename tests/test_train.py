@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import train_then_sigterm
 
 from mrta.config import ConfigError, to_dict
 from mrta.models.policy import encoder_of
@@ -277,16 +278,8 @@ def test_ppo_critic_reuses_the_actor_trunk_and_still_trains_it(tmp_path):
 def test_sigterm_stops_after_the_iteration_with_a_checkpoint(tmp_path):
     """`timeout`, a cluster scheduler or `kill` end the run cleanly: last.pt holds the last iteration."""
     args = smoke(tmp_path, "exp_name=term", "collector.total_frames=100000000", "checkpoint.every_frames=100000000")
-    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "train.py"), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    fps = tmp_path / "term" / "logs" / "scalars" / "train" / "fps.csv"
-    deadline = time.time() + 240
-    while not fps.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
-    assert fps.exists(), proc.communicate()[1]
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0, err
+    returncode, out, err = train_then_sigterm(args, tmp_path / "term")
+    assert returncode == 0, err
     assert "stopped by SIGTERM" in out
     state = load(tmp_path / "term" / "checkpoints" / "last.pt")
     assert state["counters"]["frames"] >= 256 and state["counters"]["frames"] % 256 == 0

@@ -23,7 +23,7 @@ from typing import Any
 
 from tensordict import TensorDict
 
-from mrta.config import ConfigError
+from mrta.config import ConfigError, first_line
 
 ADDRESS = re.compile(r"^(auto|(ray://)?[A-Za-z0-9_.\-]+:\d{1,5})$")
 """What ``ray.address`` may be besides null: ``auto``, ``host:port`` or ``ray://host:port``."""
@@ -99,7 +99,7 @@ def init_ray(cfg: RayConfig) -> bool:
     try:
         ray.init(**kwargs)
     except Exception as e:  # ConnectionError, ValueError, RuntimeError, grpc errors: all mean "not joined"
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        first = first_line(e)
         where = "start a local Ray instance" if cfg.address is None else f"join the Ray cluster at {cfg.address!r}"
         raise RayUnavailable(f"ray.address: cannot {where}: {first}") from None
     return True
@@ -142,6 +142,6 @@ def batches(collector) -> Iterator:
         except StopIteration:
             return
         except RayActorError as e:
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            first = first_line(e)
             raise WorkerDied(f"a Ray collector actor died: {first}") from None
         yield data

@@ -8,6 +8,8 @@ import warnings
 
 import torch
 
+from mrta.config import first_line
+
 AUTO_COMPILE_MIN_ENVS = 32
 """``sim.compile: auto`` compiles from this many arenas on (benchmarks/RESULTS.md)."""
 
@@ -45,7 +47,7 @@ class _CompiledOrEager:
             try:
                 return self.compiled_fn(*args, **kwargs)
             except Exception as e:  # noqa: BLE001 - inductor and dynamo raise many types
-                first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+                first = first_line(e)
                 warnings.warn(f"sim.compile=auto: torch.compile of {self.fn.__name__} failed "
                               f"({type(e).__name__}: {first[:200]}); running it eagerly", RuntimeWarning, stacklevel=2)
                 self.compiled_fn = None

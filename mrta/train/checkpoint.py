@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from mrta.config import ConfigError
+from mrta.config import ConfigError, first_line
 
 _PERIODIC = re.compile(r"^ckpt_(\d{12})\.pt$")
 
@@ -71,7 +71,7 @@ def load(path: str | Path, required: tuple[str, ...] = REQUIRED) -> dict[str, An
         raise CheckpointError(f"checkpoint {path}: not a torch checkpoint (the weights-only unpickler stopped: "
                               f"{why[:120]})") from None
     except (RuntimeError, EOFError, OSError, ValueError) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        first = first_line(e)
         raise CheckpointError(f"checkpoint {path}: unreadable, truncated or not a torch checkpoint ({first})") from None
     missing = [k for k in required if not isinstance(state, dict) or k not in state]
     if not isinstance(state, dict):
