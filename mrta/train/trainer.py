@@ -36,6 +36,7 @@ from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.policy import set_precision
 from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
+from mrta.train.history import FrameHistory, stacked_policy
 from mrta.train.logging import MetricLogger
 from mrta.train.losses import AGENT_KEYS, make_loss
 
@@ -172,13 +173,18 @@ class Trainer:
         self.stop_requested: str | None = None
         """The signal that asked the run to stop (it then checkpoints and returns)."""
         self.scheduler: CurriculumScheduler | None = None
+        spec = load_scenario(cfg.env.scenario, **self.env_overrides)
+        # H-frame observations: the environments emit single frames, stacked where read
+        H, dt = self.shapes.history, spec.episode.control_period
+        self.frames = FrameHistory(H, dt) if H > 1 else None
+        self.collect_policy = stacked_policy(self.model, H, dt)
+        collect_overrides = merge(self.env_overrides, {"observation": {"history": 1}})
         if cfg.curriculum != "none":
-            spec = load_scenario(cfg.env.scenario, **self.env_overrides)
             self.scheduler = CurriculumScheduler(load_curriculum(cfg.curriculum, spec))
         if resume_from is not None:
             self.load_state(load(resume_from), source=resume_from)
         self.env_factory = EnvFactory(
-            cfg.env.scenario, self.env_overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
+            cfg.env.scenario, collect_overrides, cfg.env.num_envs, cfg.device, cfg.env.compile,
             stage=self.scheduler.stage_kwargs() if self.scheduler else None,
         )
         self.backend = collector_backend(cfg.collector)
@@ -188,7 +194,7 @@ class Trainer:
             self._owns_ray = init_ray(cfg.ray)  # False where the caller (the CLI) already joined
         self.collector = make_collector(
             self.env_factory,
-            self.model,
+            self.collect_policy,
             backend=self.backend,
             ray=cfg.ray,
             num_workers=cfg.collector.num_workers,
@@ -269,14 +275,27 @@ class Trainer:
         fresh[:, -1] = True
         value = agents["state_value"].roll(-1, dims=1)
         ends = nxt[fresh]
+        if self.frames is not None:
+            arena, step = fresh.nonzero().unbind(-1)
+            ends["agents", "observation"].update(self.frames.stack_next(arena, step, ends["agents", "observation"]))
         self.values(ends)
         value[fresh] = ends["agents", "state_value"]
         nxt["agents", "state_value"] = value
+
+    def minibatch(self, batch: TensorDictBase, idx: torch.Tensor, where: torch.Tensor | None) -> TensorDictBase:
+        """Agent-steps ``idx`` of ``batch``, with their ``H``-frame observation built from the frame
+        history where the environments emit single frames (``where``: their batch positions)."""
+        mb = batch[idx]
+        if where is not None:
+            mb["agents", "observation"].update(self.frames.stack(*where[idx].unbind(-1)))
+        return mb
 
     @PER_HEAD_LOG_PROBS
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
         p = self.cfg.ppo
+        if self.frames is not None:
+            self.frames.extend(data)
         with torch.no_grad():
             self.rollout_values(data)
             self.gae(data)
@@ -284,12 +303,13 @@ class Trainer:
         acting = agents["active"].squeeze(-1)
         flat = agents[acting]  # [n] agent-steps where the robot was driving
         batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
+        where = acting.nonzero() if self.frames is not None else None  # [n, (arena, step, robot)]
         n = batch.shape[0]
         sums: dict[str, float] = {}
         count = 0
         for _ in range(p.epochs):
             for idx in minibatches(n, p.minibatch_size, device=batch.device):
-                out = self.loss(batch[idx])
+                out = self.loss(self.minibatch(batch, idx, where))
                 total = sum(v for k, v in out.items() if k.startswith("loss"))
                 if not torch.isfinite(total):
                     bad = [k for k, v in out.items() if k.startswith("loss") and not torch.isfinite(v).all()]
@@ -405,7 +425,7 @@ class Trainer:
         """The new policy weights to every collector; Ray actors get CPU copies (they step on CPU
         whatever device the learner is on)."""
         if self.backend == "ray":
-            self.collector.update_policy_weights_(TensorDict.from_module(self.model).data.to("cpu"))
+            self.collector.update_policy_weights_(TensorDict.from_module(self.collect_policy).data.to("cpu"))
         else:
             self.collector.update_policy_weights_()
 
