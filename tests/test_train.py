@@ -336,3 +336,36 @@ def test_training_scopes_its_log_prob_setting_and_leaves_the_process_alone(tmp_p
     with set_composite_lp_aggregate(True):
         assert main(smoke(tmp_path, "exp_name=lp")) == 0
         assert composite_lp_aggregate() is True
+
+
+def test_microbatches_take_the_same_gradient_step_as_the_whole_minibatch(tmp_path):
+    """ppo.microbatch_size splits each minibatch's forward/backward; the summed gradient, the
+    logged losses and the weights after the update are those of the whole minibatch."""
+    import copy
+
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    common = ["collector.total_frames=256", "ppo.normalize_advantage=false", "env.overrides.robots.count=1"]
+    cfg = load_train_config(smoke(tmp_path, "exp_name=whole", *common))
+    tr = Trainer(cfg, prepare_run_dir(cfg)[0])
+    data = next(iter(tr.collector))
+    tr.collector.shutdown()
+    start = copy.deepcopy((tr.model.state_dict(), tr.optim.state_dict()))
+    results = []
+    for micro in (0, 48):  # 48 does not divide the 128-step minibatch: unequal parts
+        tr.cfg = load_train_config(smoke(tmp_path, "exp_name=whole", *common, f"ppo.microbatch_size={micro}"))
+        tr.model.load_state_dict(start[0])
+        tr.optim.load_state_dict(start[1])
+        torch.manual_seed(3)
+        metrics = tr.update(data.clone())
+        results.append((metrics, {k: v.clone() for k, v in tr.model.state_dict().items()}))
+    (m_whole, w_whole), (m_micro, w_micro) = results
+    for key in ("train/loss_objective", "train/loss_critic", "train/loss_entropy", "train/grad_norm"):
+        assert m_micro[key] == pytest.approx(m_whole[key], rel=1e-4, abs=1e-6), key
+    for key in w_whole:
+        torch.testing.assert_close(w_micro[key], w_whole[key], rtol=1e-4, atol=1e-6)
+
+
+def test_microbatches_refuse_per_minibatch_advantage_normalisation(tmp_path):
+    with pytest.raises(ConfigError, match="ppo.microbatch_size.*normalize_advantage"):
+        load_train_config(smoke(tmp_path, "ppo.microbatch_size=64"))

@@ -42,6 +42,7 @@ ppo:
   lmbda: 0.95                 # GAE lambda
   epochs: 2                   # passes over each batch
   minibatch_size: 4096        # acting agent-steps per gradient step
+  microbatch_size: 0          # agent-steps per forward/backward within a minibatch, gradients summed (0: all at once)
   lr: 0.001                   # Adam learning rate (few, large steps)
   lr_decay: 0.97              # lr factor per lr_decay_steps optimizer steps (1: constant); ~0.15 after 2 h
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor

@@ -34,6 +34,7 @@ ppo:
   lmbda: 0.95                 # GAE lambda
   epochs: 8                   # passes over each batch
   minibatch_size: 1024        # acting agent-steps per gradient step
+  microbatch_size: 0          # agent-steps per forward/backward within a minibatch, gradients summed (0: all at once)
   lr: 0.0003                  # Adam learning rate
   lr_decay: 1.0               # lr factor per lr_decay_steps optimizer steps (1: constant)
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor

@@ -24,6 +24,7 @@ ppo:
   lmbda: 0.95                 # GAE lambda
   epochs: 2                   # passes over each batch
   minibatch_size: 128         # acting agent-steps per gradient step
+  microbatch_size: 0          # agent-steps per forward/backward within a minibatch (0: all at once)
   lr: 0.0003                  # Adam learning rate
   lr_decay: 1.0               # lr factor per lr_decay_steps
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor

@@ -81,6 +81,11 @@ class PPOConfig:
     """Passes over each batch."""
     minibatch_size: int = 4096
     """Active agent-steps per gradient step."""
+    microbatch_size: int = 0
+    """Agent-steps per forward/backward pass within a minibatch, gradients summed over them
+    (the same gradient step in less memory: the stacked 75-frame observations of a 4096-step
+    minibatch are 0.9 GB); 0: the whole minibatch at once. Needs normalize_advantage: false
+    (a microbatch cannot standardise over its minibatch)."""
     lr: float = 1e-3
     """Adam learning rate."""
     lr_decay: float = 0.97
@@ -199,6 +204,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(0 <= p.lmbda <= 1, "ppo.lmbda", f"must be in [0, 1], got {p.lmbda}")
     need(p.epochs >= 1, "ppo.epochs", f"must be >= 1, got {p.epochs}")
     need(p.minibatch_size >= 1, "ppo.minibatch_size", f"must be >= 1, got {p.minibatch_size}")
+    need(p.microbatch_size >= 0, "ppo.microbatch_size", f"must be >= 0, got {p.microbatch_size}")
+    need(not (p.microbatch_size and p.normalize_advantage), "ppo.microbatch_size",
+         "needs ppo.normalize_advantage: false (advantages are standardised per minibatch, not per microbatch)")
     need(p.lr > 0, "ppo.lr", f"must be > 0, got {p.lr}")
     need(0 < p.lr_decay <= 1, "ppo.lr_decay", f"must be in (0, 1], got {p.lr_decay}")
     need(p.lr_decay_steps >= 1, "ppo.lr_decay_steps", f"must be >= 1, got {p.lr_decay_steps}")

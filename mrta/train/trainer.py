@@ -309,23 +309,26 @@ class Trainer:
         count = 0
         for _ in range(p.epochs):
             for idx in minibatches(n, p.minibatch_size, device=batch.device):
-                out = self.loss(self.minibatch(batch, idx, where))
-                total = sum(v for k, v in out.items() if k.startswith("loss"))
-                if not torch.isfinite(total):
-                    bad = [k for k, v in out.items() if k.startswith("loss") and not torch.isfinite(v).all()]
-                    raise TrainingDiverged(
-                        f"non-finite loss at iteration {self.counters.iterations} ({', '.join(bad)}); "
-                        f"the last good checkpoint in {self.ckpt.dir} is untouched"
-                    )
                 self.optim.zero_grad(set_to_none=True)
-                total.backward()
+                parts = idx.split(p.microbatch_size) if p.microbatch_size else (idx,)
+                for part in parts:  # the minibatch's mean loss, as a weighted sum over its parts
+                    weight = len(part) / len(idx)
+                    out = self.loss(self.minibatch(batch, part, where))
+                    total = sum(v for k, v in out.items() if k.startswith("loss"))
+                    if not torch.isfinite(total):
+                        bad = [k for k, v in out.items() if k.startswith("loss") and not torch.isfinite(v).all()]
+                        raise TrainingDiverged(
+                            f"non-finite loss at iteration {self.counters.iterations} ({', '.join(bad)}); "
+                            f"the last good checkpoint in {self.ckpt.dir} is untouched"
+                        )
+                    (total * weight).backward()
+                    for k, v in out.items():
+                        if isinstance(v, torch.Tensor) and v.numel() == 1:  # not the per-head entropy TensorDict
+                            sums[k] = sums.get(k, 0.0) + float(v.detach()) * weight
                 grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), p.max_grad_norm)
                 self.optim.step()
                 self.sched.step()
                 self.counters.updates += 1
-                for k, v in out.items():
-                    if isinstance(v, torch.Tensor) and v.numel() == 1:  # not the per-head entropy TensorDict
-                        sums[k] = sums.get(k, 0.0) + float(v.detach())
                 sums["grad_norm"] = sums.get("grad_norm", 0.0) + float(grad_norm)
                 count += 1
         for name, param in self.model.named_parameters():
