@@ -17,6 +17,7 @@ collector:
 model:
   preset: paper               # 1,179,569 parameters (paper: 1,179,347)
   precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+  memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
 ppo:
   loss: ClipPPOLoss           # Algorithm 1: clipped surrogate
   loss_kwargs: {}             # extra keyword arguments

@@ -27,6 +27,7 @@ collector:
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
   precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+  memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
 ppo:
   loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module

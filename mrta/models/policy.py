@@ -24,12 +24,14 @@ from dataclasses import dataclass
 from typing import Literal, get_args
 
 import torch
-from tensordict.nn import CompositeDistribution, TensorDictModule
+from tensordict.nn import CompositeDistribution, TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
 from torchrl.modules import ActorValueOperator, ProbabilisticActor, ValueOperator
 
-OBS = ("agents", "observation")
-HIDDEN = ("agents", "hidden")
+from mrta.models.keys import HIDDEN, MEMORY, OBS
+from mrta.models.memory import Memory, RecurrentCore
+
+__all__ = ["HIDDEN", "OBS"]  # re-exported: the keys' home is mrta.models.keys
 ACTION_NAMES = ("linear", "angular")
 
 
@@ -310,9 +312,13 @@ def make_actor_critic(
     *,
     preset: Literal["default", "paper"] | ModelConfig = "default",
     action_spec=None,
+    memory: Memory = "none",
 ) -> ActorValueOperator:
     """The actor-critic: ``.get_policy_operator()`` samples ``("agents", "action", name)`` with
     per-head log-probs; ``.get_value_operator()`` writes ``("agents", "state_value")``.
+
+    ``memory``: ``gru`` or ``lstm`` puts a ``RecurrentCore`` (as wide as the trunk) between the
+    trunk and the heads, which then read its output; ``none``: the heads read the trunk.
 
     ``ExplorationType.DETERMINISTIC`` (``set_exploration_type``) picks the most probable bin of
     each head, as the paper does at test time.
@@ -320,9 +326,13 @@ def make_actor_critic(
     cfg = PRESETS[preset] if isinstance(preset, str) else preset
     encoder = Encoder(shapes, cfg)
     common = TensorDictModule(encoder, in_keys=observation_keys(shapes), out_keys=[HIDDEN])
+    features = HIDDEN
+    if memory != "none":
+        common = TensorDictSequential(common, RecurrentCore(memory, encoder.out_features, encoder.out_features))
+        features = MEMORY
     head = TensorDictModule(
         PolicyHead(encoder.out_features, cfg, shapes.action_bins),
-        in_keys=[HIDDEN],
+        in_keys=[features],
         out_keys=[("agents", "params", name, "logits") for name in ACTION_NAMES],
     )
     actor = ProbabilisticActor(
@@ -339,7 +349,7 @@ def make_actor_critic(
     )
     value = ValueOperator(
         _mlp([encoder.out_features, *cfg.value_hidden, 1], nn.Tanh, last_act=False),
-        in_keys=[HIDDEN],
+        in_keys=[features],
         out_keys=[("agents", "state_value")],
     )
     return ActorValueOperator(common, actor, value)
@@ -361,8 +371,16 @@ def bf16_is_fast(device: torch.device | str) -> bool:
 
 def encoder_of(model: ActorValueOperator) -> Encoder:
     """The ``Encoder`` (observation encoders and shared trunk) of a ``make_actor_critic`` model:
-    the module of its common operator, which ``ActorValueOperator`` keeps first."""
-    return model.module[0].module
+    the module of its common operator (``ActorValueOperator`` keeps it first), or of that
+    operator's first part where a recurrent core follows it."""
+    common = model.module[0]
+    return (common.module[0] if isinstance(common, TensorDictSequential) else common).module
+
+
+def recurrent_core_of(model: ActorValueOperator) -> RecurrentCore | None:
+    """The ``RecurrentCore`` of a ``make_actor_critic(memory=gru | lstm)`` model, else None."""
+    common = model.module[0]
+    return common.module[1] if isinstance(common, TensorDictSequential) else None
 
 
 def policy_head_of(model: ActorValueOperator) -> PolicyHead:

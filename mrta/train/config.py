@@ -65,6 +65,9 @@ class ModelCfg:
     precision: Literal["float32", "bfloat16", "auto"] = "auto"
     """Compute dtype of the encoder and trunk (weights stay float32); auto: bfloat16 where it is
     fast (a CPU with AMX, CUDA), else float32."""
+    memory: Literal["none", "gru", "lstm"] = "none"
+    """A recurrent core (torchrl GRUModule / LSTMModule, as wide as the trunk) between the trunk
+    and the heads, trained on each robot's steps as sequences; needs observation.history: 1."""
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(p.epochs >= 1, "ppo.epochs", f"must be >= 1, got {p.epochs}")
     need(p.minibatch_size >= 1, "ppo.minibatch_size", f"must be >= 1, got {p.minibatch_size}")
     need(p.microbatch_size >= 0, "ppo.microbatch_size", f"must be >= 0, got {p.microbatch_size}")
+    need(not (p.microbatch_size and cfg.model.memory != "none"), "ppo.microbatch_size",
+         f"applies to model.memory: none (a recurrent model learns on whole sequences), got {cfg.model.memory}")
     need(not (p.microbatch_size and p.normalize_advantage), "ppo.microbatch_size",
          "needs ppo.normalize_advantage: false (advantages are standardised per minibatch, not per microbatch)")
     need(p.lr > 0, "ppo.lr", f"must be > 0, got {p.lr}")

@@ -11,6 +11,7 @@ push the new weights to the collector; log and checkpoint.
 
 from __future__ import annotations
 
+import copy
 import random
 import signal
 import threading
@@ -29,11 +30,12 @@ from torchrl.objectives.value import GAE
 from mrta.collectors import EnvFactory, batches, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
 from mrta.collectors.ray import WorkerDied
-from mrta.config import merge, to_dict
+from mrta.config import ConfigError, merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
-from mrta.models.policy import set_precision
+from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE
+from mrta.models.policy import recurrent_core_of, set_precision
 from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.history import FrameHistory, stacked_policy
@@ -152,13 +154,23 @@ class Trainer:
         self.env_overrides = env_overrides(cfg)
         probe = EnvFactory(cfg.env.scenario, self.env_overrides, 1, cfg.device, False)()
         self.shapes = ObservationShapes.from_spec(probe.observation_spec)
-        self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec)
+        if cfg.model.memory != "none" and self.shapes.history > 1:
+            raise ConfigError(f"model.memory: {cfg.model.memory} needs observation.history: 1 (the recurrent core "
+                              f"replaces the frame stack), got {self.shapes.history}")
+        self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec,
+                                       memory=cfg.model.memory)
         self.model.to(self.device)
         self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
         probe.close()
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
-        self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=self.model.get_value_head())
+        self.core = recurrent_core_of(self.model)
+        if self.core is None:
+            self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=self.model.get_value_head())
+        else:  # the trainer runs encoder and core over whole sequences; the loss runs the heads on them
+            self.encode = self.model.module[0].module[0]
+            heads = self.model.get_policy_head(), self.model.get_value_head()
+            self.loss = make_loss(cfg.ppo.loss, *heads, ppo=cfg.ppo)
         # values: computed with the actions in collection (the collector runs the whole
         # actor-critic), completed by ``rollout_values()``
         self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
@@ -250,12 +262,18 @@ class Trainer:
         """``("agents", "state_value")`` for the robots in the episode; 0 for unused slots.
 
         ``root`` is ``[rows]``; the critic runs on every slot of ``padded_length(rows)`` rows
-        (the last one repeated), so a varying number of rows reaches it in few shapes."""
+        (the last one repeated), so a varying number of rows reaches it in few shapes. With a
+        recurrent core, from the state in ``root``'s ``recurrent_state``."""
         agents = root["agents"]
         rows = root.shape[0]
         take = torch.arange(padded_length(rows), device=agents.device).clamp_max(rows - 1)
-        padded = agents[take]
-        value = self.critic(TensorDict({"agents": padded}, batch_size=padded.shape[:1]))["agents", "state_value"]
+        padded = TensorDict({"agents": agents[take]}, batch_size=take.shape)
+        if self.core is None:
+            value = self.critic(padded)["agents", "state_value"]
+        else:  # one core step from the stored state (``recurrent_state`` of ``root``), no reset
+            hidden = self.encode(padded)[HIDDEN]
+            padded[MEMORY] = self.core.step(hidden, padded[STATE], torch.zeros_like(padded[IS_INIT].squeeze(-1)))[0]
+            value = self.model.get_value_head()(padded)["agents", "state_value"]
         agents["state_value"] = value[:rows] * agents["slot_active"]
 
     def rollout_values(self, data: TensorDictBase) -> None:
@@ -278,6 +296,9 @@ class Trainer:
         if self.frames is not None:
             arena, step = fresh.nonzero().unbind(-1)
             ends["agents", "observation"].update(self.frames.stack_next(arena, step, ends["agents", "observation"]))
+        if self.core is not None:  # the next observation continues from the state after the step
+            ends[STATE] = data[NEXT_STATE][fresh]
+            ends[IS_INIT] = torch.zeros_like(data[IS_INIT][fresh])
         self.values(ends)
         value[fresh] = ends["agents", "state_value"]
         nxt["agents", "state_value"] = value
@@ -290,6 +311,22 @@ class Trainer:
             mb["agents", "observation"].update(self.frames.stack(*where[idx].unbind(-1)))
         return mb
 
+    def sequences(self, data: TensorDictBase) -> TensorDictBase:
+        """``[sequences, T]``: every robot's steps of the batch, one sequence per robot in the
+        episode (unused slots left out)."""
+        agents = data["agents"]  # [arenas, T, R]
+        seq = agents.permute(0, 2, 1).contiguous().reshape(-1, agents.shape[1])
+        return seq[seq["slot_active"].squeeze(-1).any(-1)]
+
+    def replay(self, seq: TensorDictBase) -> TensorDictBase:
+        """The acting agent-steps of sequences ``seq`` (``[k, T]``), each with the core's output
+        recomputed over its sequence from the stored state (gradients through time)."""
+        td = TensorDict({"agents": seq}, batch_size=seq.shape)
+        hidden = self.encode(td)[HIDDEN]
+        td[MEMORY] = self.core.sequence(hidden, td[STATE], td[IS_INIT].squeeze(-1))
+        flat = td["agents"][td["agents", "active"].squeeze(-1)]
+        return TensorDict({"agents": flat}, batch_size=flat.batch_size)
+
     @PER_HEAD_LOG_PROBS
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE, then ``epochs`` passes of minibatches over the acting agent-steps."""
@@ -301,19 +338,24 @@ class Trainer:
             self.gae(data)
         agents = data["agents"]
         acting = agents["active"].squeeze(-1)
-        flat = agents[acting]  # [n] agent-steps where the robot was driving
-        batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
-        where = acting.nonzero() if self.frames is not None else None  # [n, (arena, step, robot)]
-        n = batch.shape[0]
+        if self.core is None:
+            flat = agents[acting]  # [n] agent-steps where the robot was driving
+            batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
+            where = acting.nonzero() if self.frames is not None else None  # [n, (arena, step, robot)]
+            samples, size = batch.shape[0], p.minibatch_size
+        else:  # minibatches of whole sequences: each robot's T steps of the batch
+            batch = self.sequences(data)
+            samples, size = batch.shape[0], max(1, p.minibatch_size // batch.shape[1])
+        n = int(acting.sum())
         sums: dict[str, float] = {}
         count = 0
         for _ in range(p.epochs):
-            for idx in minibatches(n, p.minibatch_size, device=batch.device):
+            for idx in minibatches(samples, size, device=batch.device):
                 self.optim.zero_grad(set_to_none=True)
                 parts = idx.split(p.microbatch_size) if p.microbatch_size else (idx,)
                 for part in parts:  # the minibatch's mean loss, as a weighted sum over its parts
                     weight = len(part) / len(idx)
-                    out = self.loss(self.minibatch(batch, part, where))
+                    out = self.loss(self.minibatch(batch, part, where) if self.core is None else self.replay(batch[part]))
                     total = sum(v for k, v in out.items() if k.startswith("loss"))
                     if not torch.isfinite(total):
                         bad = [k for k, v in out.items() if k.startswith("loss") and not torch.isfinite(v).all()]
@@ -391,8 +433,9 @@ class Trainer:
             over = merge(over, {"sim": {"compile": self.cfg.env.compile}})
             self._validation_env = make_env(self.cfg.env.scenario, num_envs=v.num_envs, device=self.cfg.device, **over)
         self.model.eval()
-        try:
-            result = run_episodes(self._validation_env, self.policy, episodes=v.episodes, seed=v.seed)
+        try:  # a copy: a recurrent core's acting state stays the collector's
+            policy = copy.deepcopy(self.policy)
+            result = run_episodes(self._validation_env, policy, episodes=v.episodes, seed=v.seed)
         finally:
             self.model.train()
         s = summarize(result.episodes, seed=v.seed)
