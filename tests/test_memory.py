@@ -105,3 +105,57 @@ def test_the_acting_state_is_reset_where_an_episode_starts():
     from torchrl.modules import GRUModule
 
     assert isinstance(core.rnn, GRUModule)
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
+def test_the_exported_recurrent_actor_drives_as_the_policy_in_the_simulator(tmp_path, fmt):
+    """Export carries the state (recurrent_state in, next_recurrent_state out); the on-robot
+    runner, from raw scans and poses, commands what the policy commands in the simulator."""
+    import math
+
+    import numpy as np
+    from tensordict.nn import set_composite_lp_aggregate
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mrta.deploy import LaserScan, PolicyRunner
+    from mrta.envs import load_scenario
+    from mrta.envs.env import MultiRobotEnv
+    from mrta.eval.export import main as export_main
+    from mrta.train.evaluate import load_policy
+
+    args = ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=gru", "model.memory=gru", "env.scenario=full",
+            "env.overrides.observation.lidar_bins=90", "env.num_envs=4", "collector.frames_per_batch=128",
+            "collector.total_frames=128"]
+    assert main(args) == 0
+    ckpt = tmp_path / "gru" / "checkpoints" / "last.pt"
+    out = tmp_path / f"actor.{fmt}"
+    assert export_main([f"checkpoint={ckpt}", f"format={fmt}", f"out={out}"]) == 0
+    if fmt == "torchscript":
+        actor = torch.jit.load(str(out))
+        assert len(actor(*[torch.zeros(1, *s) for s in [(1, 4, 4), (1, 3, 4, 4), (1, 2, 90), (1,)]],
+                         torch.ones(1, 4, dtype=torch.bool), torch.ones(1, 3, dtype=torch.bool), torch.zeros(1, 4),
+                         torch.zeros(1, 1, 1, 256))) == 3
+        return
+    policy, cfg, _ = load_policy(ckpt)
+    env = MultiRobotEnv(load_scenario(cfg.env.scenario, **cfg.env.overrides), num_envs=1)
+    env.set_seed(2)
+    runners = [PolicyRunner(out, robot=i) for i in range(env.R)]
+    td, checked = env.reset(), 0
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC), set_composite_lp_aggregate(False):
+        for k in range(80):
+            td = policy(td)
+            w = env.world
+            ranges = w.lidar()[0].numpy()
+            poses = torch.cat((w.robot_pos[0], w.robot_yaw[0, :, None]), -1).numpy()
+            acting = td["agents", "active"][0, :, 0]
+            for i, r in enumerate(runners):
+                scan = LaserScan(ranges[i], angle_min=0.0, angle_increment=2 * math.pi / 360, range_min=0.12, range_max=3.5)
+                got = (r.reset if k == 0 else r.act)(scan, poses, w.goal_pos[0].numpy())
+                if acting[i]:
+                    want = r.twist(int(td["agents", "action", "linear"][0, i]), int(td["agents", "action", "angular"][0, i]))
+                    assert np.allclose(got, want), f"robot {i} step {k}"
+                    checked += 1
+            td = env.step(td)["next"]
+            if td["done"].item():
+                break
+    assert checked > 40 and (runners[0].state != 0).any()

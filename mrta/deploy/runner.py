@@ -59,6 +59,8 @@ def read_scenario(session) -> dict[str, Any]:
 
 ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed")
 """The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export.INPUT_NAMES``)."""
+RECURRENT_INPUT = "recurrent_state"
+"""The extra input of a recurrent actor (``model.memory: gru | lstm``); it returns the next one."""
 
 
 def open_actor(path: str | Path):
@@ -77,8 +79,9 @@ def open_actor(path: str | Path):
     except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind exception types
         raise ValueError(f"policy {path}: not an ONNX model onnxruntime can load ({str(e).splitlines()[0][:200]})") from None
     names = tuple(i.name for i in session.get_inputs())
-    if names != ACTOR_INPUTS:
-        raise ValueError(f"policy {path}: not an mrta actor (inputs {list(names)}, expected {list(ACTOR_INPUTS)})")
+    if names not in (ACTOR_INPUTS, (*ACTOR_INPUTS, RECURRENT_INPUT)):
+        raise ValueError(f"policy {path}: not an mrta actor (inputs {list(names)}, expected {list(ACTOR_INPUTS)}"
+                         f" and, for a recurrent policy, {RECURRENT_INPUT!r})")
     return session
 
 
@@ -150,6 +153,10 @@ class PolicyRunner:
         self.perm = (np.arange(self.R)[:, None] + np.arange(1, self.R)) % self.R  # others of robot i: i+1, i+2, ...
         self.steps = 0
         self.last_observation: dict[str, np.ndarray] | None = None
+        state = shapes.get(RECURRENT_INPUT)
+        self.state_shape = None if state is None else tuple(int(n) for n in state[-3:])
+        """A recurrent actor's state per robot ``[S, 1, width]`` (None: feed-forward)."""
+        self.state: np.ndarray | None = None
 
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -186,6 +193,8 @@ class PolicyRunner:
         self.scan_h = np.repeat(np.stack((self.lidar, np.zeros_like(self.lidar)))[None], self.H, axis=0)  # [H, 2, L]
         self.ract, self.gact = ract, gact
         self.steps = 0
+        if self.state_shape is not None:
+            self.state = np.zeros((1, *self.state_shape), np.float32)  # an episode starts from zero
         self.last_observation = self._observation(0.0)
         return self._command()
 
@@ -253,8 +262,11 @@ class PolicyRunner:
         }
 
     def _policy(self, obs: dict[str, np.ndarray]) -> tuple[int, int]:
-        feeds = {name: obs[name][None] for name in (i.name for i in self.session.get_inputs())}
-        lin, ang = self.session.run(None, feeds)
+        feeds = {name: obs[name][None] for name in ACTOR_INPUTS}
+        if self.state is None:
+            lin, ang = self.session.run(None, feeds)
+        else:  # the state moves on with every command the policy gives
+            lin, ang, self.state = self.session.run(None, {**feeds, RECURRENT_INPUT: self.state})
         return int(lin.reshape(-1)[0]), int(ang.reshape(-1)[0])
 
     def twist(self, linear_bin: int, angular_bin: int) -> tuple[float, float]:

@@ -5,7 +5,9 @@ batch dimension needed, but one is accepted), the two action bins out (the most 
 of each head, as at evaluation). No torchrl or tensordict is needed to run the exported file.
 Inputs, in order: goals [H, 4, G], others [H, R-1, 4, G], lidar [H, 2, L], time [1],
 goal_mask [G] (bool), other_mask [R-1] (bool), goal_claimed [G] (float 0/1; ignored by models
-trained without observation.claimed_flags).
+trained without observation.claimed_flags); a recurrent model (``model.memory: gru | lstm``)
+takes recurrent_state [S, 1, width] too (zeros at an episode's start) and returns
+next_recurrent_state, to pass in at the next step.
 """
 
 from __future__ import annotations
@@ -23,27 +25,43 @@ from torch import Tensor, nn
 
 from mrta.config import ConfigError, build, cli_args
 from mrta.envs.env import ACTION_BINS
-from mrta.models.policy import Encoder, ObservationShapes, PolicyHead, encoder_of, policy_head_of
+from mrta.models.memory import cell_step
+from mrta.models.policy import (
+    Encoder,
+    ObservationShapes,
+    PolicyHead,
+    encoder_of,
+    policy_head_of,
+    recurrent_core_of,
+)
 
 
 class RobotActor(nn.Module):
-    """Encoder + policy head of the shared network, greedy action for one robot."""
+    """Encoder + policy head of the shared network (and its recurrent core, where it has one),
+    greedy action for one robot."""
 
-    def __init__(self, encoder: Encoder, head: PolicyHead) -> None:
+    def __init__(self, encoder: Encoder, head: PolicyHead, rnn: nn.GRU | nn.LSTM | None = None) -> None:
         super().__init__()
-        self.encoder, self.head = encoder, head
+        self.encoder, self.head, self.rnn = encoder, head, rnn
 
     def forward(self, goals: Tensor, others: Tensor, lidar: Tensor, time: Tensor, goal_mask: Tensor,
-                other_mask: Tensor, goal_claimed: Tensor) -> tuple[Tensor, Tensor]:
+                other_mask: Tensor, goal_claimed: Tensor, recurrent_state: Tensor | None = None) -> tuple[Tensor, ...]:
         claimed = goal_claimed if self.encoder.shapes.claimed_flags else None
         hidden = self.encoder(goals, others, lidar, time, goal_mask, other_mask, claimed)
-        lin, ang = self.head(hidden)
-        return lin.argmax(-1), ang.argmax(-1)
+        if self.rnn is None:
+            lin, ang = self.head(hidden)
+            return lin.argmax(-1), ang.argmax(-1)
+        batch = hidden.shape[:-1]
+        state = recurrent_state.reshape(-1, *recurrent_state.shape[-3:])
+        memory, nxt = cell_step(self.rnn, hidden.reshape(-1, hidden.shape[-1]), state)
+        lin, ang = self.head(memory.reshape(*batch, -1))
+        return lin.argmax(-1), ang.argmax(-1), nxt.reshape(recurrent_state.shape)
 
 
 def robot_actor(model) -> RobotActor:
     """The ``RobotActor`` sharing the weights of an ``ActorValueOperator`` from ``make_actor_critic``."""
-    return RobotActor(encoder_of(model), policy_head_of(model)).eval()
+    core = recurrent_core_of(model)
+    return RobotActor(encoder_of(model), policy_head_of(model), None if core is None else core.torch_rnn).eval()
 
 
 def inference_actor(model) -> RobotActor:
@@ -51,7 +69,7 @@ def inference_actor(model) -> RobotActor:
     into the first layers): the same actions, fewer operators per call
     (benchmarks/RESULTS.md). A copy: ``model`` is left as it is."""
     actor = robot_actor(model)
-    return RobotActor(actor.encoder.for_inference(), copy.deepcopy(actor.head)).eval()
+    return RobotActor(actor.encoder.for_inference(), copy.deepcopy(actor.head), copy.deepcopy(actor.rnn)).eval()
 
 
 def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tuple[Tensor, ...]:
@@ -94,13 +112,18 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     actor = inference_actor(model)
     scenario = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     inputs = example_inputs(actor.encoder.shapes, (1,))
+    inputs_names, output_names = INPUT_NAMES, OUTPUT_NAMES
+    if actor.rnn is not None:
+        states = 1 if isinstance(actor.rnn, nn.GRU) else 2
+        inputs = (*inputs, inputs[0].new_zeros(1, states, actor.rnn.num_layers, actor.rnn.hidden_size))
+        inputs_names, output_names = [*INPUT_NAMES, "recurrent_state"], [*OUTPUT_NAMES, "next_recurrent_state"]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     if fmt == "torchscript":
         traced = torch.jit.trace(actor, inputs)
         traced.save(str(tmp))
     else:
-        torch.onnx.export(actor, inputs, str(tmp), input_names=INPUT_NAMES, output_names=OUTPUT_NAMES,
+        torch.onnx.export(actor, inputs, str(tmp), input_names=inputs_names, output_names=output_names,
                           dynamo=True, external_data=False)
         add_metadata(tmp, {"mrta.scenario": json.dumps(dataclasses.asdict(scenario)),
                            "mrta.action_bins": str(ACTION_BINS)})

@@ -23,13 +23,25 @@ from typing import Literal
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torch import Tensor
+from torch import Tensor, nn
 from torchrl.modules import GRUModule, LSTMModule, set_recurrent_mode
 
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE, TIME
 
 Memory = Literal["none", "gru", "lstm"]
 MEMORIES = ("none", "gru", "lstm")
+
+
+def cell_step(rnn: nn.GRU | nn.LSTM, x: Tensor, state: Tensor) -> tuple[Tensor, Tensor]:
+    """One step of ``rnn`` without resets or tensordicts: ``x`` ``[n, F]``, ``state``
+    ``[n, S, 1, width]`` -> output ``[n, width]`` and the next state (``RecurrentCore.step``'s
+    arithmetic, for an exported actor)."""
+    h0 = state[:, 0].transpose(0, 1)  # [layers, n, width]
+    if isinstance(rnn, nn.GRU):
+        y, h = rnn(x.unsqueeze(1), h0)
+        return y.squeeze(1), h.transpose(0, 1).unsqueeze(1)
+    y, (h, c) = rnn(x.unsqueeze(1), (h0, state[:, 1].transpose(0, 1)))
+    return y.squeeze(1), torch.stack((h.transpose(0, 1), c.transpose(0, 1)), dim=1)
 
 
 class RecurrentCore(TensorDictModuleBase):
@@ -65,6 +77,11 @@ class RecurrentCore(TensorDictModuleBase):
         ``[..., width]`` and the next state."""
         td = self.rnn(self._inputs(x, state, is_init))
         return td.get("y"), torch.stack([td.get(("next", n)) for n in self.state_names], dim=-3)
+
+    @property
+    def torch_rnn(self) -> nn.GRU | nn.LSTM:
+        """The ``torch.nn.GRU`` / ``LSTM`` inside torchrl's module (what an exported actor holds)."""
+        return self.rnn.gru if self.kind == "gru" else self.rnn.lstm
 
     def sequence(self, x: Tensor, state: Tensor, is_init: Tensor) -> Tensor:
         """Outputs ``[k, T, width]`` of ``k`` sequences ``x`` ``[k, T, F]``, each starting from
