@@ -30,6 +30,7 @@ from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.sim import World
+from mrta.envs.stage_table import StageTable
 
 ACTION_BINS = 17
 ACTION_KEYS = (("agents", "action", "linear"), ("agents", "action", "angular"))
@@ -72,6 +73,10 @@ class MultiRobotEnv(EnvBase):
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.spec = spec
         self.world = World(spec, num_envs, self.device)
+        w = self.world
+        slots = {"static_obstacles.circles": w.C, "static_obstacles.boxes": w.S, "moving_obstacles.count": w.M}
+        self.stages = StageTable(spec, slots, w.generator, self.device)
+        """The stage each arena's next reset draws (``set_stage``)."""
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self.R, self.G = spec.robots.slots, spec.goals.slots
@@ -131,7 +136,8 @@ class MultiRobotEnv(EnvBase):
 
     def _check_spawnable(self) -> None:
         """Spawn once now, so an arena too crowded for the scenario fails at construction."""
-        self.world.reset(torch.ones(self.batch_size, dtype=torch.bool, device=self.device))
+        every = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
+        self.world.reset(every, self.stages.draw(self.batch_size[0]), self.stages.specs)
         self.world.has_layout.zero_()
 
     # -- the stage interface used by the curriculum -------------------------------------------
@@ -158,17 +164,17 @@ class MultiRobotEnv(EnvBase):
         stages = {int(stage_id): resolve(stage), **{int(k): resolve(v) for k, v in (replay or {}).items()}}
         weights = {sid: self.rewards.stage_weights(spec.reward) for sid, spec in stages.items()}
         main = stages.pop(int(stage_id))
-        self.world.set_stage(main, stage_id, replay=stages, replay_fraction=replay_fraction)
-        self.rewards.set_stages({sid: weights[sid] for sid in self.world.stages})
+        self.stages.set(main, stage_id, replay=stages, replay_fraction=replay_fraction)
+        self.rewards.set_stages({sid: weights[sid] for sid in self.stages.specs})
 
     @property
     def stage(self) -> int:
         """The id of the stage the next reset will use."""
-        return self.world.pending_id
+        return self.stages.pending_id
 
     @property
     def stage_spec(self) -> ScenarioSpec:
-        return self.world.pending
+        return self.stages.pending
 
     # -- EnvBase -------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -183,7 +189,7 @@ class MultiRobotEnv(EnvBase):
             mask = tensordict.get("_reset").view(-1).to(self.device)
         else:
             mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
-        w.reset(mask)
+        w.reset(mask, self.stages.draw(int(mask.sum())), self.stages.specs)
         idx = mask.nonzero().squeeze(-1)
         if idx.numel():
             self.rewards.reset(idx, w.stage_id[idx])

@@ -163,7 +163,7 @@ class RewardFunction:
         self.event = {"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision}
         self.weights = self._weights(cfg).to(device).expand(num_envs, -1).clone()
         self.stage_weights_by_id: dict[int, Tensor] = {0: self.weights[0].clone()}
-        """Weights of each stage a reset may draw, by stage id (see ``World.set_stage``)."""
+        """Weights of each stage a reset may draw, by stage id (see ``MultiRobotEnv.set_stage``)."""
 
     def _weights(self, cfg: Reward) -> Tensor:
         if list(cfg.terms) != self.names:

@@ -6,8 +6,8 @@ Everything is a tensor with a leading batch dimension ``B`` (``[B, R, ...]`` for
 observations, rewards or learning; ``mrta.envs.env`` builds those on top of it.
 
 Per-environment parameters that a curriculum stage changes (arena size, time limit, collision
-rule, ...) are tensors ``[B]`` copied from the *pending* stage when that environment resets,
-so a stage change never touches an episode in progress.
+rule, ...) are tensors ``[B]`` copied from the stage an environment resets into (the
+environment's ``StageTable`` chooses it), so a stage change never touches an episode in progress.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from torch import Tensor
 from mrta.envs import physics
 from mrta.envs.backends import backend_class, make_backend
 from mrta.envs.compiling import compile_mode, compiled
-from mrta.envs.scenario import ScenarioError, ScenarioSpec
+from mrta.envs.scenario import ScenarioSpec
 from mrta.envs.spawn import Spawner
 
 
@@ -100,87 +100,19 @@ class World:
         self.end_episode = torch.full((B,), spec.episode.collision_rule == "end_episode", device=dev)
         self.tolerance = torch.full((B,), spec.goals.tolerance, device=dev)
         self.stage_id = z(B, dtype=torch.long)
-        self.stages: dict[int, ScenarioSpec] = {0: spec}
-        self.pending_id = 0
-        self.replay_ids = torch.zeros(0, dtype=torch.long, device=dev)
-        self.replay_fraction = 0.0
         self._static_gap_fn = compiled(physics.static_gap, compile_mode(spec.sim.compile, B), dynamic=True)
         self.spawner = Spawner(self)
         self.backend = make_backend(self)  # last: it may read everything above
-
-    # -- stages --------------------------------------------------------------------------------
-    def set_stage(
-        self, stage: ScenarioSpec, stage_id: int, *, replay: dict[int, ScenarioSpec] | None = None,
-        replay_fraction: float = 0.0,
-    ) -> None:
-        """Use ``stage`` for every environment from its next reset on; with ``replay``, each
-        reset instead draws, with probability ``replay_fraction``, one of those earlier stages
-        (uniformly), so a curriculum keeps rehearsing what it already taught."""
-        replay = {int(k): v for k, v in (replay or {}).items() if int(k) != int(stage_id)}
-        if not 0.0 <= replay_fraction < 1.0:
-            raise ScenarioError(f"stage {stage_id}: replay_fraction must be in [0, 1), got {replay_fraction}")
-        if replay_fraction > 0 and not replay:
-            raise ScenarioError(f"stage {stage_id}: replay_fraction={replay_fraction} but no earlier stage to replay")
-        stages = {int(stage_id): stage, **replay}
-        for sid, spec in stages.items():
-            self._check_stage(spec, sid)
-        self.stages, self.pending_id = stages, int(stage_id)
-        self.replay_ids = torch.tensor(sorted(replay), dtype=torch.long, device=self.device)
-        self.replay_fraction = float(replay_fraction) if replay else 0.0
-
-    def _check_stage(self, stage: ScenarioSpec, stage_id: int) -> None:
-        """A stage may change what a reset draws, never the shapes or the integration."""
-        base = self.spec
-        fixed = {
-            "robots.slots": (stage.robots.slots, base.robots.slots),
-            "goals.slots": (stage.goals.slots, base.goals.slots),
-            "robots.radius": (stage.robots.radius, base.robots.radius),
-            "lidar": (stage.lidar, base.lidar),
-            "observation": (stage.observation, base.observation),
-            "episode.control_period": (stage.episode.control_period, base.episode.control_period),
-            "robots.max_linear_speed": (stage.robots.max_linear_speed, base.robots.max_linear_speed),
-            "robots.max_angular_speed": (stage.robots.max_angular_speed, base.robots.max_angular_speed),
-            "robots.max_reverse_speed": (stage.robots.max_reverse_speed, base.robots.max_reverse_speed),
-            "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
-            "sim": (stage.sim, base.sim),
-        }
-        for key, (new, old) in fixed.items():
-            if new != old:
-                raise ScenarioError(f"stage {stage_id}: {key} cannot change during a run ({old} -> {new})")
-        if stage.substeps > base.substeps:
-            raise ScenarioError(
-                f"stage {stage_id}: episode.substeps: its moving obstacles need {stage.substeps} sub-steps, the "
-                f"environment integrates {base.substeps}; build the environment from the fastest stage"
-            )
-        for key, n, slots in (
-            ("static_obstacles.circles", stage.static_obstacles.circles, self.C),
-            ("static_obstacles.boxes", stage.static_obstacles.boxes, self.S),
-            ("moving_obstacles.count", stage.moving_obstacles.count, self.M),
-        ):
-            if n > slots:
-                raise ScenarioError(f"stage {stage_id}: {key}={n} exceeds the environment's {slots} slots")
-
-    @property
-    def pending(self) -> ScenarioSpec:
-        """The stage the next resets use (replayed stages aside)."""
-        return self.stages[self.pending_id]
-
-    def draw_stages(self, n: int) -> Tensor:
-        """``[n]`` stage ids for ``n`` resetting arenas: the pending stage, or a replayed one."""
-        sid = torch.full((n,), self.pending_id, dtype=torch.long, device=self.device)
-        if self.replay_fraction > 0:
-            replay = self._rand(n) < self.replay_fraction
-            pick = torch.randint(len(self.replay_ids), (n,), generator=self.generator, device=self.device)
-            sid = torch.where(replay, self.replay_ids[pick], sid)
-        return sid
 
     def sync(self) -> None:
         """Make the backend follow state tensors that were edited by hand."""
         self.backend.sync()
 
     # -- reset and spawning --------------------------------------------------------------------
-    def reset(self, mask: Tensor) -> None:
-        """Start a new episode in every environment where ``mask`` (``[B]`` bool) holds."""
+    def reset(self, mask: Tensor, stage_ids: Tensor | None = None, stages: dict[int, ScenarioSpec] | None = None) -> None:
+        """Start a new episode in every environment where ``mask`` (``[B]`` bool) holds, each
+        from the parameters ``stages[stage_ids[k]]`` (the environment's stage table draws them;
+        by default this world's own scenario, as stage 0)."""
         idx = mask.nonzero().squeeze(-1)
         if idx.numel() == 0:
             return
@@ -188,17 +120,16 @@ class World:
         # collector reads a step's "next" after the partial reset that follows it).
         for name in self._RESET_STATE:
             setattr(self, name, getattr(self, name).clone())
-        if self.replay_fraction == 0:
-            self._reset_stage(idx, self.pending_id)
+        stages = {0: self.spec} if stages is None else stages
+        if stage_ids is None:
+            self._reset_stage(idx, 0, stages[0])
         else:
-            sid = self.draw_stages(idx.numel())
-            for s in sid.unique().tolist():
-                self._reset_stage(idx[sid == s], s)
+            for s in stage_ids.unique().tolist():
+                self._reset_stage(idx[stage_ids == s], s, stages[s])
         self.backend.reset(idx)
 
-    def _reset_stage(self, idx: Tensor, stage_id: int) -> None:
-        """New episodes of stage ``stage_id`` in the environments ``idx``."""
-        st = self.stages[stage_id]
+    def _reset_stage(self, idx: Tensor, stage_id: int, st: ScenarioSpec) -> None:
+        """New episodes of stage ``stage_id`` (parameters ``st``) in the environments ``idx``."""
         new_stage = self.stage_id[idx] != stage_id
         self.arena_size[idx] = st.arena.size
         self.t_max[idx] = st.episode.t_max
