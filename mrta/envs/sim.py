@@ -1,5 +1,6 @@
-"""The batched world: state tensors, unicycle kinematics, collisions and goal claiming;
-spawning is ``mrta.envs.spawn``.
+"""The batched world: state tensors and one control step; motion, contacts and lidar come from
+its backend, spawning from ``mrta.envs.spawn``, goal claims and episode ends from
+``mrta.envs.rules``.
 
 Everything is a tensor with a leading batch dimension ``B`` (``[B, R, ...]`` for robots), and
 ``step`` has no Python loop over environments or robots. The world knows nothing about
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from mrta.envs import physics
+from mrta.envs import physics, rules
 from mrta.envs.backends import backend_class, make_backend
 from mrta.envs.compiling import compile_mode, compiled
 from mrta.envs.scenario import ScenarioSpec
@@ -166,32 +167,15 @@ class World:
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
 
-        # goals: each driving robot claims the nearest unclaimed goal within tolerance; when two
-        # robots reach the same goal in the same step the closer one (then the lower index) wins.
-        dist = (self.robot_pos.unsqueeze(2) - self.goal_pos.unsqueeze(1)).norm(dim=-1)  # [B, R, G]
-        within = (dist <= self.tolerance.view(-1, 1, 1)) & self.goal_active.unsqueeze(1) & moving.unsqueeze(-1)
-        free = within & (self.goal_owner < 0).unsqueeze(1)
-        choice = torch.where(free, dist, torch.inf).argmin(dim=-1)  # [B, R]
-        wants = free.any(-1)
-        pick = torch.nn.functional.one_hot(choice, self.G).bool() & wants.unsqueeze(-1)  # [B, R, G]
-        winner = torch.where(pick, dist, torch.inf).argmin(dim=1)  # [B, G]
-        claimed = wants & (winner.gather(1, choice) == torch.arange(self.R, device=self.device))
-        won = pick & claimed.unsqueeze(-1)
-        self.goal_owner = torch.where(won.any(1), won.float().argmax(1), self.goal_owner)
-        occupied = within.any(-1) & ~claimed
-
-        end_agent = ~self.end_episode.unsqueeze(-1)
-        self.robot_done |= claimed | (collided & end_agent)
-        n_claimable = torch.minimum(self.robot_active.sum(-1), self.goal_active.sum(-1))
-        success = (self.goal_owner >= 0).sum(-1) >= n_claimable
-        crash_end = (collided & ~end_agent).any(-1)
-        all_stopped = ~(self.robot_active & ~self.robot_done).any(-1)
-        terminated = success | crash_end | all_stopped
-        truncated = (self.time >= self.t_max - 1e-6) & ~terminated
+        claims = rules.claim_goals(self.robot_pos, self.goal_pos, self.goal_active, self.goal_owner, self.tolerance, moving)
+        self.goal_owner, claimed = claims.owner, claims.claimed
+        end = rules.episode_end(self.robot_active, self.robot_done, self.goal_active, self.goal_owner, claimed, collided,
+                                self.end_episode, self.time, self.t_max)
+        self.robot_done, success = end.robot_done, end.success
         self.last_success = success
         self.episode_collision = self.episode_collision | collided.any(-1)
         self.robot_cause = torch.where((self.robot_cause == 0) & collided, cause, self.robot_cause)
-        return StepEvents(acting, collided, cause, struck, claimed, occupied, success, terminated, truncated)
+        return StepEvents(acting, collided, cause, struck, claimed, claims.occupied, success, end.terminated, end.truncated)
 
     def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:
         """``physics.contact_causes`` of the arenas where some robot collided (a few per step;
