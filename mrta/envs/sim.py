@@ -23,6 +23,7 @@ from mrta.envs.backends import backend_class, make_backend
 from mrta.envs.compiling import compile_mode, compiled
 from mrta.envs.scenario import ScenarioSpec
 from mrta.envs.spawn import Spawner
+from mrta.envs.state import STATE_FIELDS, ArenaState
 
 
 @dataclass
@@ -51,16 +52,25 @@ class StepEvents:
 
 class World:
     """State and rules of ``B`` independent arenas; motion, contacts and lidar come from its
-    ``backend`` (``sim.backend``: ``mrta.envs.backends``)."""
+    ``backend`` (``sim.backend``: ``mrta.envs.backends``). The state is one ``ArenaState``
+    (``self.state``); ``self.robot_pos`` and the other ``STATE_FIELDS`` name its fields, and
+    assigning one of another shape or dtype raises ``ValueError``."""
 
-    _RESET_STATE = (
-        "robot_pos", "robot_yaw", "robot_active", "robot_done", "robot_cmd", "goal_pos", "goal_active",
-        "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
-        "mov_pos", "mov_vel", "mov_target", "mov_r", "mov_active", "time", "episodes_since_layout",
-        "last_success", "episode_collision", "robot_cause", "has_layout", "arena_size", "t_max", "end_episode", "tolerance",
-        "stage_id",
-    )
-    """State that ``reset`` writes in place (and therefore copies first)."""
+    def __getattr__(self, name: str):  # only for names not found otherwise: the state's fields
+        field = STATE_FIELDS.get(name)
+        if field is None or "state" not in self.__dict__:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(getattr(self.state, field[0]), field[1])
+
+    def __setattr__(self, name: str, value) -> None:
+        field = STATE_FIELDS.get(name)
+        if field is None:
+            return object.__setattr__(self, name, value)
+        group = getattr(self.state, field[0])
+        old = getattr(group, field[1])
+        if value.shape != old.shape or value.dtype != old.dtype:
+            raise ValueError(f"World.{name}: {value.dtype} {tuple(value.shape)}, expected {old.dtype} {tuple(old.shape)}")
+        setattr(group, field[1], value)
 
     def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
         self.spec = spec
@@ -71,37 +81,10 @@ class World:
         self.C, self.S, self.M = spec.circle_slots, spec.box_slots, spec.moving_slots
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(0)
-        B, R, G, dev = self.B, self.R, self.G, self.device
-        z = lambda *shape, dtype=torch.float32: torch.zeros(*shape, dtype=dtype, device=dev)  # noqa: E731
-        # robots
-        self.robot_pos, self.robot_yaw = z(B, R, 2), z(B, R)
-        self.robot_active = z(B, R, dtype=torch.bool)  # slot used in this episode
-        self.robot_done = z(B, R, dtype=torch.bool)  # parked: claimed a goal or crashed (end_agent)
-        self.robot_cmd = z(B, R, 2)  # last (v, w) actually applied
-        # goals
-        self.goal_pos, self.goal_active = z(B, G, 2), z(B, G, dtype=torch.bool)
-        self.goal_owner = torch.full((B, G), -1, dtype=torch.long, device=dev)
-        # static obstacles
-        self.circ_pos, self.circ_r, self.circ_active = z(B, self.C, 2), z(B, self.C), z(B, self.C, dtype=torch.bool)
-        self.box_pos, self.box_half, self.box_yaw = z(B, self.S, 2), z(B, self.S, 2), z(B, self.S)
-        self.box_active = z(B, self.S, dtype=torch.bool)
-        # moving obstacles
-        self.mov_pos, self.mov_vel, self.mov_target = z(B, self.M, 2), z(B, self.M, 2), z(B, self.M, 2)
-        self.mov_r, self.mov_active = z(B, self.M), z(B, self.M, dtype=torch.bool)
-        # episode bookkeeping
-        self.time = z(B)
-        self.episodes_since_layout = z(B, dtype=torch.long)
-        self.last_success = z(B, dtype=torch.bool)
-        self.episode_collision = z(B, dtype=torch.bool)  # some robot collided since the episode started
-        self.robot_cause = z(B, R, dtype=torch.long)  # what each robot first hit this episode (CONTACT_CAUSES)
-        self.has_layout = z(B, dtype=torch.bool)
-        # per-environment stage parameters, copied from the pending stage at reset
-        self.arena_size = torch.full((B,), spec.arena.size, device=dev)
-        self.t_max = torch.full((B,), spec.episode.t_max, device=dev)
-        self.end_episode = torch.full((B,), spec.episode.collision_rule == "end_episode", device=dev)
-        self.tolerance = torch.full((B,), spec.goals.tolerance, device=dev)
-        self.stage_id = z(B, dtype=torch.long)
-        self._static_gap_fn = compiled(physics.static_gap, compile_mode(spec.sim.compile, B), dynamic=True)
+        self.state = ArenaState.empty(spec, self.B, self.C, self.S, self.M, self.device)
+        """Everything that changes during an episode; ``world.<name>`` of ``STATE_FIELDS`` reads
+        and writes its fields."""
+        self._static_gap_fn = compiled(physics.static_gap, compile_mode(spec.sim.compile, self.B), dynamic=True)
         self.spawner = Spawner(self)
         self.backend = make_backend(self)  # last: it may read everything above
 
@@ -119,8 +102,7 @@ class World:
             return
         # Copy-on-write: the previous step's output may still hold views of these tensors (the
         # collector reads a step's "next" after the partial reset that follows it).
-        for name in self._RESET_STATE:
-            setattr(self, name, getattr(self, name).clone())
+        self.state = self.state.clone()
         stages = {0: self.spec} if stages is None else stages
         if stage_ids is None:
             self._reset_stage(idx, 0, stages[0])
