@@ -29,6 +29,17 @@ class StaticShapes(NamedTuple):
     arena_size: Tensor
 
 
+class MovingDiscs(NamedTuple):
+    """The moving cylinders, batched (``[B, M, ...]``)."""
+
+    pos: Tensor
+    vel: Tensor
+    r: Tensor
+    active: Tensor
+    target: Tensor
+    """Waypoints (``motion: waypoints``)."""
+
+
 def static_gap(
     p: Tensor,
     statics: StaticShapes,
@@ -41,11 +52,7 @@ def static_gap(
 
 
 def move_obstacles(
-    mov_pos: Tensor,
-    mov_vel: Tensor,
-    mov_r: Tensor,
-    mov_active: Tensor,
-    mov_target: Tensor,
+    movers: MovingDiscs,
     fresh_target: Tensor,
     parked_pos: Tensor,
     parked: Tensor,
@@ -56,13 +63,14 @@ def move_obstacles(
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Advance the moving cylinders by ``dt``: reflected by the nearest contact (static shapes,
     parked robots ``parked_pos`` where ``parked``, each other) and by the walls; with
-    ``waypoints`` they head for ``mov_target`` and take ``fresh_target`` on arrival or contact.
+    ``waypoints`` they head for their target and take ``fresh_target`` on arrival or contact.
 
     Shared by both backends: the pymunk world moves its kinematic bodies along these paths.
-    Returns the new positions, velocities and targets.
+    Returns them moved (radii and activity unchanged).
     """
+    mov_pos, mov_vel, mov_r, mov_active, mov_target = movers
     if mov_pos.shape[1] == 0:
-        return mov_pos, mov_vel, mov_target
+        return movers
     M = mov_pos.shape[1]
     act = mov_active.unsqueeze(-1)
     if waypoints:
@@ -98,21 +106,19 @@ def move_obstacles(
     if waypoints:
         renew = (((mov_target - pos).norm(dim=-1) < 0.1) | touch | wall) & mov_active
         mov_target = torch.where(renew.unsqueeze(-1), fresh_target, mov_target)
-    return torch.where(act, pos, mov_pos), vel, mov_target
+    return MovingDiscs(torch.where(act, pos, mov_pos), vel, mov_r, mov_active, mov_target)
 
 
 def robot_hits(
     robot_pos: Tensor,
     robot_active: Tensor,
     robot_radius: float,
-    mov_pos: Tensor,
-    mov_r: Tensor,
-    mov_active: Tensor,
+    movers: MovingDiscs,
     statics: StaticShapes,
 ) -> Tensor:
     """``[B, R]`` robots overlapping a wall, a static or moving obstacle or another active robot."""
     gap = static_gap(robot_pos, statics)
-    dm = masked_min(circle_sdf(robot_pos, mov_pos, mov_r)[0], mov_active.unsqueeze(1))
+    dm = masked_min(circle_sdf(robot_pos, movers.pos, movers.r)[0], movers.active.unsqueeze(1))
     dr = (robot_pos.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1)
     R = robot_pos.shape[1]
     others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=dr.device)
@@ -129,9 +135,7 @@ def kind_gaps(
     robot_pos: Tensor,
     robot_active: Tensor,
     robot_radius: float,
-    mov_pos: Tensor,
-    mov_r: Tensor,
-    mov_active: Tensor,
+    movers: MovingDiscs,
     statics: StaticShapes,
 ) -> Tensor:
     """``[B, R, 4]`` free distance from a robot disc centred at ``p[:, r]`` to the nearest other
@@ -139,7 +143,7 @@ def kind_gaps(
     R = p.shape[1]
     others = robot_active.unsqueeze(1) & ~torch.eye(R, dtype=torch.bool, device=p.device)
     d_robot = masked_min((p.unsqueeze(2) - robot_pos.unsqueeze(1)).norm(dim=-1), others) - 2 * robot_radius
-    d_mov = masked_min(circle_sdf(p, mov_pos, mov_r)[0], mov_active.unsqueeze(1)) - robot_radius
+    d_mov = masked_min(circle_sdf(p, movers.pos, movers.r)[0], movers.active.unsqueeze(1)) - robot_radius
     st = statics
     g_box = masked_min(box_sdf(p, st.box_pos, st.box_half, st.box_yaw)[0], st.box_active.unsqueeze(1))
     g_circ = masked_min(circle_sdf(p, st.circ_pos, st.circ_r)[0], st.circ_active.unsqueeze(1))
@@ -149,7 +153,7 @@ def kind_gaps(
 
 def contact_causes(
     robot_pos: Tensor, robot_yaw: Tensor, v: Tensor, collided: Tensor, robot_active: Tensor, robot_radius: float,
-    mov_pos: Tensor, mov_r: Tensor, mov_active: Tensor, statics: StaticShapes,
+    movers: MovingDiscs, statics: StaticShapes,
 ) -> tuple[Tensor, Tensor]:
     """What each robot in ``collided`` (``[B, R]``) touched and whether it was struck.
 
@@ -158,7 +162,7 @@ def contact_causes(
     its heading) did not close the gap to what it touched, i.e. it stood still or moved away
     and was hit; otherwise it drove into it.
     """
-    args = (robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, statics)
+    args = (robot_pos, robot_active, robot_radius, movers, statics)
     gaps = kind_gaps(robot_pos, *args)
     kind = gaps.argmin(-1, keepdim=True)  # [B, R, 1]
     step = 1e-3 * torch.sign(v).unsqueeze(-1) * torch.stack((robot_yaw.cos(), robot_yaw.sin()), -1)
@@ -177,20 +181,16 @@ def substep(
     robot_active: Tensor,
     robot_done: Tensor,
     robot_radius: float,
-    mov_pos: Tensor,
-    mov_vel: Tensor,
-    mov_r: Tensor,
-    mov_active: Tensor,
-    mov_target: Tensor,
+    movers: MovingDiscs,
     fresh_target: Tensor,
     statics: StaticShapes,
     dt: float,
     waypoints: bool,
-) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+) -> tuple[Tensor, Tensor, MovingDiscs, Tensor]:
     """Advance robots (``[B, R]`` commands ``v``, ``w`` where ``moving``) and moving obstacles by ``dt``.
 
-    Returns the new robot positions and headings, moving-obstacle positions, velocities and
-    targets, and ``[B, R]`` which robots touch a wall, an obstacle or another robot.
+    Returns the new robot positions and headings, the moved obstacles, and ``[B, R]`` which
+    robots touch a wall, an obstacle or another robot.
     """
     # unicycle, midpoint rule
     turn = w * dt * moving
@@ -198,9 +198,6 @@ def substep(
     step_len = (v * dt * moving).unsqueeze(-1)
     robot_pos = robot_pos + step_len * torch.stack((half.cos(), half.sin()), -1)
     robot_yaw = torch.remainder(robot_yaw + turn + torch.pi, 2 * torch.pi) - torch.pi
-    mov_pos, mov_vel, mov_target = move_obstacles(
-        mov_pos, mov_vel, mov_r, mov_active, mov_target, fresh_target, robot_pos, robot_active & robot_done,
-        robot_radius, statics, dt, waypoints,
-    )
-    hit = robot_hits(robot_pos, robot_active, robot_radius, mov_pos, mov_r, mov_active, statics)
-    return robot_pos, robot_yaw, mov_pos, mov_vel, mov_target, hit & moving
+    movers = move_obstacles(movers, fresh_target, robot_pos, robot_active & robot_done, robot_radius, statics, dt, waypoints)
+    hit = robot_hits(robot_pos, robot_active, robot_radius, movers, statics)
+    return robot_pos, robot_yaw, movers, hit & moving

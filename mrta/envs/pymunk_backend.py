@@ -154,10 +154,10 @@ class PymunkBackend:
             # at once, then followed at constant velocity over this sub-step's physics steps.
             fresh = world.fresh_targets() if waypoints else world.mov_target
             old_mov = world.mov_pos.numpy().astype(float)
-            world.mov_pos, world.mov_vel, world.mov_target = physics.move_obstacles(
-                world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh, world.robot_pos,
-                world.robot_active & world.robot_done, spec.robots.radius, world.static_shapes(), dt, waypoints,
-            )
+            world.set_moving_discs(physics.move_obstacles(
+                world.moving_discs(), fresh, world.robot_pos, world.robot_active & world.robot_done, spec.robots.radius,
+                world.static_shapes(), dt, waypoints,
+            ))
             new_mov = world.mov_pos.numpy().astype(float)
             for i, arena in enumerate(self.arenas):
                 for m, body in arena.movers.items():

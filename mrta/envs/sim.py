@@ -168,7 +168,7 @@ class World:
         if rows.numel():
             cause[rows], struck[rows] = physics.contact_causes(
                 self.robot_pos[rows], self.robot_yaw[rows], v[rows], collided[rows], self.robot_active[rows],
-                self.spec.robots.radius, self.mov_pos[rows], self.mov_r[rows], self.mov_active[rows], self.static_shapes(rows),
+                self.spec.robots.radius, self.moving_discs(rows), self.static_shapes(rows),
             )
         return cause, struck
 
@@ -192,12 +192,19 @@ class World:
             self.circ_pos[envs], self.circ_r[envs], self.circ_active[envs], self.arena_size[envs],
         )
 
+    def moving_discs(self, envs: Tensor | slice = slice(None)) -> physics.MovingDiscs:
+        """The moving obstacles of all environments or of ``envs``."""
+        return physics.MovingDiscs(self.mov_pos[envs], self.mov_vel[envs], self.mov_r[envs], self.mov_active[envs],
+                                   self.mov_target[envs])
+
+    def set_moving_discs(self, movers: physics.MovingDiscs) -> None:
+        """Write back moved obstacles (positions, velocities, targets) of every environment."""
+        self.mov_pos, self.mov_vel, self.mov_target = movers.pos, movers.vel, movers.target
+
     def robot_contacts(self) -> Tensor:
         """``[B, R]`` active robots touching a wall, an obstacle or another robot right now."""
-        hit = physics.robot_hits(
-            self.robot_pos, self.robot_active, self.spec.robots.radius, self.mov_pos, self.mov_r, self.mov_active,
-            self.static_shapes(),
-        )
+        hit = physics.robot_hits(self.robot_pos, self.robot_active, self.spec.robots.radius, self.moving_discs(),
+                                 self.static_shapes())
         return hit & self.robot_active
 
     # -- sensing -------------------------------------------------------------------------------

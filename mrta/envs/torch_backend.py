@@ -53,11 +53,11 @@ class TorchBackend:
         waypoints = world.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
         for _ in range(n_sub):
             fresh = world.fresh_targets() if waypoints else world.mov_target
-            world.robot_pos, world.robot_yaw, world.mov_pos, world.mov_vel, world.mov_target, hit = self._substep(
-                world.robot_pos, world.robot_yaw, v, omega, moving, world.robot_active, world.robot_done, world.spec.robots.radius,
-                world.mov_pos, world.mov_vel, world.mov_r, world.mov_active, world.mov_target, fresh,
-                world.static_shapes(), dt, waypoints,
+            world.robot_pos, world.robot_yaw, movers, hit = self._substep(
+                world.robot_pos, world.robot_yaw, v, omega, moving, world.robot_active, world.robot_done,
+                world.spec.robots.radius, world.moving_discs(), fresh, world.static_shapes(), dt, waypoints,
             )
+            world.set_moving_discs(movers)
             collided |= hit
             moving &= ~hit
         return moving, collided
