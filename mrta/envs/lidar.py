@@ -12,6 +12,7 @@ stops inductor from re-evaluating their trigonometry for every beam.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -29,6 +30,40 @@ def _safe(x: Tensor) -> Tensor:
     return torch.where(x.abs() < _EPS, _EPS, x)
 
 
+class PairTerms(NamedTuple):
+    """Per robot-shape quantities of ``pair_terms`` (``[B, R, ...]``)."""
+
+    cy: Tensor
+    """cos of each robot's yaw ``[B, R, 1]``."""
+    sy: Tensor
+    """sin of each robot's yaw."""
+    cx: Tensor
+    """``[B, R, K]`` circle centres along the robot's heading."""
+    cyr: Tensor
+    """``[B, R, K]`` circle centres across it."""
+    q: Tensor
+    """``[B, R, K]`` ``|c|^2 - r^2``: negative inside a circle."""
+    ox: Tensor
+    """``[B, R, S]`` the robot in each box frame (x)."""
+    oy: Tensor
+    """``[B, R, S]`` (y)."""
+    rel_cos: Tensor
+    """``[B, R, S]`` the rotation from the robot into each box frame (cos)."""
+    rel_sin: Tensor
+    """(sin)."""
+
+
+class Beams(NamedTuple):
+    """The beam directions in the robot frame, and the readings' range."""
+
+    cos: Tensor
+    """``[N]``."""
+    sin: Tensor
+    """``[N]``."""
+    range_min: float
+    range_max: float
+
+
 def pair_terms(
     origin: Tensor,
     yaw: Tensor,
@@ -36,7 +71,7 @@ def pair_terms(
     circle_radius: Tensor,
     box_center: Tensor,
     box_yaw: Tensor,
-) -> tuple[Tensor, ...]:
+) -> PairTerms:
     """Per robot-shape quantities: circle centres in the robot frame and ``|c|^2 - r^2``
     (``[B, R, K]``), the robot in each box frame and the beam rotation into it (``[B, R, S]``)."""
     cy, sy = torch.cos(yaw).unsqueeze(-1), torch.sin(yaw).unsqueeze(-1)
@@ -49,31 +84,22 @@ def pair_terms(
     ox = ob[..., 0] * cb + ob[..., 1] * sb
     oy = ob[..., 1] * cb - ob[..., 0] * sb
     rel = yaw.unsqueeze(-1) - box_yaw.unsqueeze(1)
-    return cy, sy, cx, cyr, q, ox, oy, torch.cos(rel), torch.sin(rel)
+    return PairTerms(cy, sy, cx, cyr, q, ox, oy, torch.cos(rel), torch.sin(rel))
 
 
 def beam_kernel(
     origin: Tensor,
-    cy: Tensor,
-    sy: Tensor,
-    cx: Tensor,
-    cyr: Tensor,
-    q: Tensor,
+    terms: PairTerms,
     circle_visible: Tensor,
-    ox: Tensor,
-    oy: Tensor,
-    rel_cos: Tensor,
-    rel_sin: Tensor,
     box_half: Tensor,
     box_visible: Tensor,
     robot_active: Tensor,
     arena_size: Tensor,
-    beam_cos: Tensor,
-    beam_sin: Tensor,
-    range_min: float,
-    range_max: float,
+    beams: Beams,
 ) -> Tensor:
     """Ranges ``[B, R, N]`` from the pair terms; see ``cast_rays`` for the meaning."""
+    cy, sy, cx, cyr, q, ox, oy, rel_cos, rel_sin = terms
+    beam_cos, beam_sin, range_min, range_max = beams
     px, py = origin[..., 0:1], origin[..., 1:2]
     out = torch.full_like(px.expand(-1, -1, beam_cos.shape[0]), range_max)
     for k in range(cx.shape[2]):
@@ -151,8 +177,5 @@ def cast_rays(
         ``[B, R, N]`` distances.
     """
     terms = pair_terms(origin, yaw, circle_center, circle_radius, box_center, box_yaw)
-    cy, sy, cx, cyr, q, ox, oy, rc, rs = terms
-    return kernel(
-        origin, cy, sy, cx, cyr, q, circle_visible, ox, oy, rc, rs, box_half, box_visible,
-        robot_active, arena_size, beam_cos, beam_sin, range_min, range_max,
-    )
+    beams = Beams(beam_cos, beam_sin, range_min, range_max)
+    return kernel(origin, terms, circle_visible, box_half, box_visible, robot_active, arena_size, beams)
