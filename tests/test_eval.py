@@ -359,3 +359,17 @@ def test_quick_evaluation_is_the_harness_on_the_same_episodes(tmp_path, capsys):
     report = json.loads((out / "report.json").read_text())
     for key in ("success_rate", "collision_rate", "timeout_rate", "makespan_mean"):
         assert quick[key] == report[key], key
+
+
+@pytest.mark.parametrize("args, message", [
+    (["episodes=many"], "episodes"),
+    (["episodes=4"], "checkpoint=PATH is required"),
+    (["checkpoint=pretrained/mrta_full_task.pt", "episodes=5", "num_envs=2"], "multiple of num_envs"),
+    (["checkpoint=pretrained/mrta_full_task.pt", "epsiodes=5"], "unknown key 'epsiodes'"),
+])
+def test_quick_evaluation_bad_arguments_are_one_line(capsys, args, message):
+    from mrta.train.evaluate import main as quick_main
+
+    assert quick_main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mrta.config import ConfigError, build, merge
+from mrta.config import ConfigError, build, cli_args, merge
 from mrta.envs import make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.train.checkpoint import CheckpointError, load, restore
@@ -55,27 +56,41 @@ def evaluate(policy, env, *, episodes: int, seed: int, sample: bool = False) -> 
     return {k: s[k] for k in keys} | {"mean_episode_seconds": s["mean_episode_seconds"]}
 
 
+@dataclass(frozen=True)
+class QuickEvalConfig:
+    checkpoint: str = ""
+    """The training checkpoint to evaluate (required)."""
+    episodes: int = 100
+    """Episodes (a multiple of num_envs)."""
+    seed: int = 1
+    """Evaluation seed: never the validation or test seed when choosing (docs/results.md#seeds)."""
+    num_envs: int = 0
+    """Arenas run together (0: min(episodes, 50))."""
+    scenario: str | None = None
+    """Another scenario than the checkpoint's (same slots, lidar bins and history)."""
+    sample: bool = False
+    """Sample actions instead of the most probable bin of each head."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parse_overrides(sys.argv[1:] if argv is None else argv)
+    args = cli_args(argv, __doc__)
+    if args is None:
+        return 0
     try:
-        checkpoint = args.pop("checkpoint")
-    except KeyError:
-        print("mrta.train.evaluate: error: checkpoint=PATH is required", file=sys.stderr)
-        return 2
-    episodes, seed = int(args.pop("episodes", 100)), int(args.pop("seed", 1))
-    num_envs = int(args.pop("num_envs", min(episodes, 50)))
-    scenario = args.pop("scenario", None)
-    sample = bool(args.pop("sample", False))
-    if args:
-        print(f"mrta.train.evaluate: error: unknown arguments {sorted(args)}", file=sys.stderr)
-        return 2
-    try:
-        policy, cfg, _ = load_policy(checkpoint)
+        cfg = build(QuickEvalConfig, parse_overrides(args))
+        if not cfg.checkpoint:
+            raise ConfigError("checkpoint=PATH is required")
+        if cfg.episodes < 1 or cfg.num_envs < 0:
+            raise ConfigError(f"episodes must be >= 1 and num_envs >= 0, got {cfg.episodes} and {cfg.num_envs}")
+        num_envs = cfg.num_envs or min(cfg.episodes, 50)
+        if cfg.episodes % num_envs:
+            raise ConfigError(f"episodes={cfg.episodes} must be a multiple of num_envs={num_envs}")
+        policy, train_cfg, _ = load_policy(cfg.checkpoint)
         from mrta.eval.runner import PROTOCOLS
 
-        over = merge(dict(cfg.env.overrides), PROTOCOLS["independent"])
-        env = make_env(scenario or cfg.env.scenario, num_envs=num_envs, **over)
-        report = evaluate(policy, env, episodes=episodes, seed=seed, sample=sample)
+        over = merge(dict(train_cfg.env.overrides), PROTOCOLS["independent"])
+        env = make_env(cfg.scenario or train_cfg.env.scenario, num_envs=num_envs, **over)
+        report = evaluate(policy, env, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample)
         env.close()
     except (FileNotFoundError, ValueError, ConfigError) as e:
         print(f"mrta.train.evaluate: error: {e}", file=sys.stderr)
