@@ -1,13 +1,7 @@
 """Simulation: scenario spec, batched world, lidar, rewards and the TorchRL environment."""
 
-from mrta.envs.env import (
-    ACTION_BINS,
-    ACTION_KEYS,
-    MultiRobotEnv,
-    action_to_unit,
-    bin_speeds,
-    make_env,
-)
+from mrta.envs.actions import ACTION_BINS, ACTION_KEYS, action_to_unit, bin_speeds
+from mrta.envs.env import MultiRobotEnv, make_env
 from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import REWARD_TERMS, RewardInputs, register_reward_term
 from mrta.envs.scenario import ScenarioError, ScenarioSpec, load_scenario

@@ -19,7 +19,8 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from mrta.envs.env import ACTION_BINS, make_env
+from mrta.envs.actions import ACTION_BINS
+from mrta.envs.env import make_env
 from mrta.envs.scenario import ScenarioSpec
 
 

@@ -28,7 +28,7 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from mrta.envs.env import ACTION_BINS, ACTION_KEYS
+from mrta.envs.actions import ACTION_BINS, ACTION_KEYS
 from mrta.envs.gym import one_arena_env, robot_spaces
 
 

@@ -23,7 +23,7 @@ import torch
 from scipy.optimize import linear_sum_assignment
 from tensordict import TensorDictBase
 
-from mrta.envs.env import ACTION_BINS, bin_speeds
+from mrta.envs.actions import ACTION_BINS, bin_speeds
 from mrta.envs.scenario import ScenarioSpec
 
 BaselineName = Literal["hungarian", "greedy", "random"]

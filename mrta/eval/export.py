@@ -24,7 +24,7 @@ import torch
 from torch import Tensor, nn
 
 from mrta.config import ConfigError, build, cli_args
-from mrta.envs.env import ACTION_BINS
+from mrta.envs.actions import ACTION_BINS
 from mrta.models.memory import cell_step
 from mrta.models.policy import (
     Encoder,

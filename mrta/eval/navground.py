@@ -38,7 +38,8 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
-from mrta.envs.env import ACTION_BINS, TWIST_KEY, MultiRobotEnv, bin_speeds
+from mrta.envs.actions import ACTION_BINS, TWIST_KEY, bin_speeds
+from mrta.envs.env import MultiRobotEnv
 from mrta.eval.baselines import assign_goals
 
 BEHAVIORS = {"orca": "ORCA", "hl": "HL", "hrvo": "HRVO"}
