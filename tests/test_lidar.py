@@ -129,3 +129,27 @@ def test_sim_compile_auto_compiles_large_batches_and_falls_back_to_eager(monkeyp
     n = len(record)
     env.reset()  # already eager: no more warnings for this kernel
     assert sum("beam_kernel" in str(w.message) for w in record) == 1 and len(record) == n
+
+
+def test_unused_slots_cost_nothing_and_change_nothing():
+    """The backend casts rays only up to the last used robot and shape slots; the readings equal
+    the ray cast over every slot (the unused ones invisible), and unused robots read 0."""
+    from mrta.envs import make_env
+    from mrta.envs.lidar import beam_angles, cast_rays
+
+    env = make_env("full", num_envs=6, sim={"compile": False}, robots={"count": 2},
+                   static_obstacles={"circles": 3, "boxes": 2}, moving_obstacles={"count": 1})
+    env.reset()
+    w = env.world
+    R = w.R
+    centers = torch.cat((w.circ_pos, w.mov_pos, w.robot_pos), 1)
+    radii = torch.cat((w.circ_r, w.mov_r, torch.full_like(w.robot_pos[..., 0], w.spec.robots.radius)), 1)
+    visible = torch.cat((w.circ_active, w.mov_active, w.robot_active), 1).unsqueeze(1).expand(-1, R, -1).clone()
+    visible[:, :, -R:] &= ~torch.eye(R, dtype=torch.bool)
+    ang = beam_angles(w.spec.lidar.beams)
+    every_slot = cast_rays(w.robot_pos, w.robot_yaw, centers, radii, visible, w.box_pos, w.box_half, w.box_yaw,
+                           w.box_active, w.robot_active, w.arena_size, ang.cos(), ang.sin(), w.spec.lidar.range_min,
+                           w.spec.lidar.range_max)
+    assert torch.equal(w.lidar(), every_slot)
+    assert torch.equal(w.lidar(torch.tensor([4, 1])), every_slot[[4, 1]])
+    assert (w.lidar()[:, 2:] == 0).all() and (w.lidar()[:, :2] > 0).all()

@@ -65,19 +65,38 @@ class TorchBackend:
 
     def lidar(self, envs: Tensor | None = None) -> Tensor:
         """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
-        robots), for all environments or those in ``envs``."""
+        robots), for all environments or those in ``envs``.
+
+        Costs what the arenas contain: rays are cast only for the robot slots up to the last
+        active one in any of the arenas, against the shape slots up to the last active one of
+        each kind (the spawner fills slots from the first; slots after those read nothing).
+        Each occupancy compiles its kernel once (a curriculum has a few)."""
         world = self.world
         sel = slice(None) if envs is None else envs
         kernel = self._kernel if envs is None else self._kernel_subset
-        rp, ract = world.robot_pos[sel], world.robot_active[sel]
-        centers = torch.cat((world.circ_pos[sel], world.mov_pos[sel], rp), dim=1)
-        radii = torch.cat((world.circ_r[sel], world.mov_r[sel], torch.full_like(rp[..., 0], world.spec.robots.radius)), 1)
-        vis_shape = torch.cat((world.circ_active[sel], world.mov_active[sel], ract), dim=1)  # [b, K]
-        visible = vis_shape.unsqueeze(1).expand(-1, world.R, -1).clone()
-        visible[:, :, -world.R :] &= ~self._eye
+        R, C, M, S = used_slots(world.robot_active[sel], world.circ_active[sel], world.mov_active[sel], world.box_active[sel])
+        b = world.robot_pos[sel].shape[0]
+        if R == 0:
+            return world.robot_pos.new_zeros(b, world.R, world.spec.lidar.beams)
+        rp, ract = world.robot_pos[sel][:, :R], world.robot_active[sel][:, :R]
+        centers = torch.cat((world.circ_pos[sel][:, :C], world.mov_pos[sel][:, :M], rp), dim=1)
+        radii = torch.cat((world.circ_r[sel][:, :C], world.mov_r[sel][:, :M], torch.full_like(rp[..., 0], world.spec.robots.radius)), 1)
+        vis_shape = torch.cat((world.circ_active[sel][:, :C], world.mov_active[sel][:, :M], ract), dim=1)  # [b, K]
+        visible = vis_shape.unsqueeze(1).expand(-1, R, -1).clone()
+        visible[:, :, -R:] &= ~self._eye[:R, :R]
         lid = world.spec.lidar
-        return cast_rays(
-            rp, world.robot_yaw[sel], centers, radii, visible,
-            world.box_pos[sel], world.box_half[sel], world.box_yaw[sel], world.box_active[sel], ract,
+        boxes = (world.box_pos[sel][:, :S], world.box_half[sel][:, :S], world.box_yaw[sel][:, :S], world.box_active[sel][:, :S])
+        ranges = cast_rays(
+            rp, world.robot_yaw[sel][:, :R], centers, radii, visible, *boxes, ract,
             world.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
         )
+        if R < world.R:  # the unused robot slots read 0, as inactive robots do
+            ranges = torch.cat((ranges, ranges.new_zeros(b, world.R - R, ranges.shape[2])), dim=1)
+        return ranges
+
+
+def used_slots(*active: Tensor) -> list[int]:
+    """For each ``[b, n]`` activity mask, the number of slots up to the last one active in any row."""
+    counts = [(a * torch.arange(1, a.shape[1] + 1, device=a.device)).amax() if a.numel() else a.new_zeros((), dtype=torch.long)
+              for a in active]
+    return torch.stack(counts).tolist()
