@@ -170,3 +170,16 @@ def test_a_batch_that_does_not_continue_the_previous_one_is_refused(runs):
         pytest.skip("both arenas reset at the boundary")
     with pytest.raises(ValueError, match="does not continue"):
         history.extend(swapped)
+
+
+@pytest.mark.parametrize("extra", [["env.overrides.observation.history=3"], ["model.memory=gru"]])
+def test_temporal_context_trains_with_worker_processes(tmp_path, extra):
+    """Batches from two worker processes keep their arenas in the same rows from batch to batch
+    (``FrameHistory`` refuses a batch that does not continue the previous one)."""
+    from mrta.train.checkpoint import load
+    from mrta.train.cli import main
+
+    args = ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=mp", "collector.num_workers=2", "env.overrides.episode.t_max=5.0",
+            "collector.total_frames=768", *extra]
+    assert main(args) == 0
+    assert load(tmp_path / "mp" / "checkpoints" / "last.pt")["counters"]["iterations"] == 3
