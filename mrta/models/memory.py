@@ -57,8 +57,10 @@ class RecurrentCore(TensorDictModuleBase):
         self.kind, self.width = kind, width
         self.state_names = ["h"] if kind == "gru" else ["h", "c"]
         cls = GRUModule if kind == "gru" else LSTMModule
+        # "scan": sequences restart at is_init inside the step loop, without torchrl's default
+        # split-and-pad of every trajectory (the same outputs; benchmarks/RESULTS.md)
         self.rnn = cls(
-            input_size=in_features, hidden_size=width,
+            input_size=in_features, hidden_size=width, recurrent_backend="scan",
             in_keys=["x", *self.state_names], out_keys=["y", *[("next", n) for n in self.state_names]],
         )
         self._state: Tensor | None = None
