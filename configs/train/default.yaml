@@ -36,6 +36,7 @@ model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
   precision: auto             # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
+  critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
 ppo:
   loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module

@@ -18,6 +18,7 @@ model:
   preset: paper               # 1,179,569 parameters (paper: 1,179,347)
   precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
+  critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
 ppo:
   loss: ClipPPOLoss           # Algorithm 1: clipped surrogate
   loss_kwargs: {}             # extra keyword arguments

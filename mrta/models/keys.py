@@ -16,3 +16,9 @@ IS_INIT = ("agents", "is_init")
 """``[..., R, 1]`` the step starts an episode (its recurrent state is zero)."""
 TIME = (*OBS, "time")
 """Seconds since the episode started: 0 only on an episode's first step."""
+TEAM = ("agents", "team")
+"""``model.critic: centralized``: the mean trunk output of a robot's teammates in the episode,
+which the value head reads with the robot's own (stored with the rollout, so the learner's
+value head reads it as collected)."""
+SLOT_ACTIVE = ("agents", "slot_active")
+"""``[..., R, 1]`` the robot takes part in the episode."""

@@ -28,7 +28,7 @@ from tensordict.nn import CompositeDistribution, TensorDictModule, TensorDictSeq
 from torch import Tensor, nn
 from torchrl.modules import ActorValueOperator, ProbabilisticActor, ValueOperator
 
-from mrta.models.keys import HIDDEN, MEMORY, OBS
+from mrta.models.keys import HIDDEN, MEMORY, OBS, SLOT_ACTIVE, TEAM
 from mrta.models.memory import Memory, RecurrentCore
 
 __all__ = ["HIDDEN", "OBS"]  # re-exported: the keys' home is mrta.models.keys
@@ -299,6 +299,30 @@ class PolicyHead(nn.Module):
         return tuple(head(h) for head in self.heads)
 
 
+class TeamMean(nn.Module):
+    """For every robot, the mean of its teammates' features (the other robots in the episode;
+    zero for a robot without any): permutation-invariant, whatever the team size."""
+
+    def forward(self, features: Tensor, active: Tensor) -> Tensor:
+        a = active.to(features.dtype)  # [..., R, 1]
+        total = (features * a).sum(-2, keepdim=True)
+        return (total - features * a) / (a.sum(-2, keepdim=True) - a).clamp_min(1.0)
+
+
+class ConcatMLP(nn.Module):
+    """An MLP on its inputs concatenated along the last dimension."""
+
+    def __init__(self, mlp: nn.Module) -> None:
+        super().__init__()
+        self.mlp = mlp
+
+    def forward(self, *parts: Tensor) -> Tensor:
+        return self.mlp(torch.cat(parts, dim=-1))
+
+
+Critic = Literal["decentralized", "centralized"]
+
+
 def observation_keys(shapes: ObservationShapes) -> list[tuple[str, str, str]]:
     """The encoder's input keys, in its argument order."""
     names = ["goals", "others", "lidar", "time", "goal_mask", "other_mask"]
@@ -313,12 +337,17 @@ def make_actor_critic(
     preset: Literal["default", "paper"] | ModelConfig = "default",
     action_spec=None,
     memory: Memory = "none",
+    critic: Critic = "decentralized",
 ) -> ActorValueOperator:
     """The actor-critic: ``.get_policy_operator()`` samples ``("agents", "action", name)`` with
     per-head log-probs; ``.get_value_operator()`` writes ``("agents", "state_value")``.
 
     ``memory``: ``gru`` or ``lstm`` puts a ``RecurrentCore`` (as wide as the trunk) between the
     trunk and the heads, which then read its output; ``none``: the heads read the trunk.
+
+    ``critic``: ``centralized`` (MAPPO-style, the actor stays decentralized) gives the value
+    head the mean of the teammates' trunk outputs (``TeamMean``, written as ``TEAM``) besides
+    the robot's own; ``decentralized``: its own only. ``loss_value_head`` is what a loss runs.
 
     ``ExplorationType.DETERMINISTIC`` (``set_exploration_type``) picks the most probable bin of
     each head, as the paper does at test time.
@@ -347,12 +376,30 @@ def make_actor_critic(
         return_log_prob=True,
         spec=action_spec,
     )
-    value = ValueOperator(
-        _mlp([encoder.out_features, *cfg.value_hidden, 1], nn.Tanh, last_act=False),
-        in_keys=[features],
-        out_keys=[("agents", "state_value")],
-    )
+    if critic == "decentralized":
+        value = ValueOperator(
+            _mlp([encoder.out_features, *cfg.value_hidden, 1], nn.Tanh, last_act=False),
+            in_keys=[features],
+            out_keys=[("agents", "state_value")],
+        )
+    elif critic == "centralized":
+        team = TensorDictModule(TeamMean(), in_keys=[features, SLOT_ACTIVE], out_keys=[TEAM])
+        value = TensorDictSequential(team, ValueOperator(
+            ConcatMLP(_mlp([2 * encoder.out_features, *cfg.value_hidden, 1], nn.Tanh, last_act=False)),
+            in_keys=[features, TEAM],
+            out_keys=[("agents", "state_value")],
+        ))
+    else:
+        raise ValueError(f"critic must be decentralized or centralized, not {critic!r}")
     return ActorValueOperator(common, actor, value)
+
+
+def loss_value_head(model: ActorValueOperator) -> TensorDictModule:
+    """The value head as a loss runs it on a minibatch of single agent-steps: the robot's
+    features (which the actor writes first) and, for a centralized critic, its teammates' mean
+    as collected (the minibatch holds no teammates to pool)."""
+    head = model.get_value_head()
+    return head.module[1] if isinstance(head, TensorDictSequential) else head
 
 
 Precision = Literal["float32", "bfloat16", "auto"]

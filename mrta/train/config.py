@@ -68,6 +68,9 @@ class ModelCfg:
     memory: Literal["none", "gru", "lstm"] = "none"
     """A recurrent core (torchrl GRUModule / LSTMModule, as wide as the trunk) between the trunk
     and the heads, trained on each robot's steps as sequences; needs observation.history: 1."""
+    critic: Literal["decentralized", "centralized"] = "decentralized"
+    """centralized: the value head also reads the mean of the teammates' trunk outputs (MAPPO-style;
+    the actor stays decentralized); needs memory: none and a PPO loss."""
 
 
 @dataclass(frozen=True)
@@ -208,6 +211,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(p.epochs >= 1, "ppo.epochs", f"must be >= 1, got {p.epochs}")
     need(p.minibatch_size >= 1, "ppo.minibatch_size", f"must be >= 1, got {p.minibatch_size}")
     need(p.microbatch_size >= 0, "ppo.microbatch_size", f"must be >= 0, got {p.microbatch_size}")
+    need(cfg.model.critic == "decentralized" or (cfg.model.memory == "none" and "A2C" not in p.loss),
+         "model.critic", f"centralized needs model.memory: none and a PPO loss, got memory {cfg.model.memory}, loss {p.loss}")
     need(not (p.microbatch_size and cfg.model.memory != "none"), "ppo.microbatch_size",
          f"applies to model.memory: none (a recurrent model learns on whole sequences), got {cfg.model.memory}")
     need(not (p.microbatch_size and p.normalize_advantage), "ppo.microbatch_size",

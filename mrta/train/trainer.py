@@ -35,7 +35,7 @@ from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculu
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE
-from mrta.models.policy import recurrent_core_of, set_precision
+from mrta.models.policy import loss_value_head, recurrent_core_of, set_precision
 from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.history import FrameHistory, stacked_policy
@@ -158,7 +158,7 @@ class Trainer:
             raise ConfigError(f"model.memory: {cfg.model.memory} needs observation.history: 1 (the recurrent core "
                               f"replaces the frame stack), got {self.shapes.history}")
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec,
-                                       memory=cfg.model.memory)
+                                       memory=cfg.model.memory, critic=cfg.model.critic)
         self.model.to(self.device)
         self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
         probe.close()
@@ -166,7 +166,7 @@ class Trainer:
         self.critic = self.model.get_value_operator()
         self.core = recurrent_core_of(self.model)
         if self.core is None:
-            self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=self.model.get_value_head())
+            self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=loss_value_head(self.model))
         else:  # the trainer runs encoder and core over whole sequences; the loss runs the heads on them
             self.encode = self.model.module[0].module[0]
             heads = self.model.get_policy_head(), self.model.get_value_head()
