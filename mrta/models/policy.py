@@ -420,8 +420,13 @@ def encoder_of(model: ActorValueOperator) -> Encoder:
     """The ``Encoder`` (observation encoders and shared trunk) of a ``make_actor_critic`` model:
     the module of its common operator (``ActorValueOperator`` keeps it first), or of that
     operator's first part where a recurrent core follows it."""
+    return encoder_operator_of(model).module
+
+
+def encoder_operator_of(model: ActorValueOperator) -> TensorDictModule:
+    """The ``TensorDictModule`` that runs the ``Encoder``: observation entries in, ``HIDDEN`` out."""
     common = model.module[0]
-    return (common.module[0] if isinstance(common, TensorDictSequential) else common).module
+    return common.module[0] if isinstance(common, TensorDictSequential) else common
 
 
 def recurrent_core_of(model: ActorValueOperator) -> RecurrentCore | None:

@@ -4,7 +4,9 @@ The whole algorithm is ``Trainer.run``: per iteration, collect a batch of ``[are
 environment steps with ``R`` robots each; compute GAE per robot (``("agents", ...)`` keys,
 per-robot ``done``/``terminated``, so a robot that parked on a goal stops bootstrapping);
 keep only the agent-steps where the robot was acting (inactive slots and parked robots never
-reach the loss); run ``epochs`` passes of shuffled minibatches through the configured loss,
+reach the loss; an ``H``-frame observation is stacked per minibatch from the single frames the
+environments emit, ``mrta.train.history``; a recurrent core replays each robot's steps as a
+sequence instead); run ``epochs`` passes of shuffled minibatches through the configured loss,
 summing every ``loss*`` output; clip gradients, step Adam and the learning-rate schedule;
 push the new weights to the collector; log and checkpoint.
 """
@@ -35,7 +37,12 @@ from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculu
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE
-from mrta.models.policy import loss_value_head, recurrent_core_of, set_precision
+from mrta.models.policy import (
+    encoder_operator_of,
+    loss_value_head,
+    recurrent_core_of,
+    set_precision,
+)
 from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.history import FrameHistory, stacked_policy
@@ -168,7 +175,7 @@ class Trainer:
         if self.core is None:
             self.loss = make_loss(cfg.ppo.loss, self.policy, self.critic, ppo=cfg.ppo, value_head=loss_value_head(self.model))
         else:  # the trainer runs encoder and core over whole sequences; the loss runs the heads on them
-            self.encode = self.model.module[0].module[0]
+            self.encode = encoder_operator_of(self.model)
             heads = self.model.get_policy_head(), self.model.get_value_head()
             self.loss = make_loss(cfg.ppo.loss, *heads, ppo=cfg.ppo)
         # values: computed with the actions in collection (the collector runs the whole
