@@ -68,13 +68,15 @@ class TorchBackend:
         robots), for all environments or those in ``envs``.
 
         Costs what the arenas contain: rays are cast only for the robot slots up to the last
-        active one in any of the arenas, against the shape slots up to the last active one of
-        each kind (the spawner fills slots from the first; slots after those read nothing).
+        active one in any arena, against the shape slots up to the last active one of each kind
+        in any arena (the spawner fills slots from the first; slots after those read nothing).
         Each occupancy compiles its kernel once (a curriculum has a few)."""
         world = self.world
         sel = slice(None) if envs is None else envs
         kernel = self._kernel if envs is None else self._kernel_subset
-        R, C, M, S = used_slots(world.robot_active[sel], world.circ_active[sel], world.mov_active[sel], world.box_active[sel])
+        # occupancy of the whole world, not of ``envs``: it changes with the stage, not with which
+        # arenas reset (each occupancy compiles its own kernel)
+        R, C, M, S = used_slots(world.robot_active, world.circ_active, world.mov_active, world.box_active)
         b = world.robot_pos[sel].shape[0]
         if R == 0:
             return world.robot_pos.new_zeros(b, world.R, world.spec.lidar.beams)
