@@ -164,10 +164,12 @@ def test_a_batch_that_does_not_continue_the_previous_one_is_refused(runs):
     _, frames, _, _ = runs
     history = FrameHistory(H, DT)
     history.extend(frames[0])
-    swapped = frames[1][torch.tensor([1, 0, *range(2, B)])]  # two arenas' rows exchanged
     ended = frames[0]["next", "done"][:, -1].flatten(1).any(-1)
-    if ended[:2].all():
-        pytest.skip("both arenas reset at the boundary")
+    going = (~ended).nonzero().flatten()  # arenas whose episode runs on into the next batch
+    assert len(going) >= 2
+    order = torch.arange(B)
+    order[going[0]], order[going[1]] = going[1], going[0]
+    swapped = frames[1][order]  # two running arenas' rows exchanged
     with pytest.raises(ValueError, match="does not continue"):
         history.extend(swapped)
 
