@@ -1,9 +1,11 @@
 """The action space: two categorical bins per robot, ``("agents", "action", "linear")`` and
-``("agents", "action", "angular")``, and the velocities they command (``bin_speeds``)."""
+``("agents", "action", "angular")``, the velocities they command (``bin_speeds``), and the
+checked commands of a step's input (``commands``)."""
 
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDictBase
 
 from mrta.envs.scenario import ScenarioSpec
 
@@ -29,3 +31,34 @@ def bin_speeds(spec: ScenarioSpec, linear: torch.Tensor, angular: torch.Tensor) 
     fwd = r.max_linear_speed
     rev = fwd if r.max_reverse_speed is None else r.max_reverse_speed
     return 0.5 * (fwd + rev) * action_to_unit(linear) + 0.5 * (fwd - rev), action_to_unit(angular) * r.max_angular_speed
+
+
+def commands(tensordict: TensorDictBase, spec: ScenarioSpec, shape: tuple[int, ...],
+             device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """Linear and angular velocity commands ``shape`` (``[B, R]``) of a step's input: the two
+    action indices through ``bin_speeds``, or ``TWIST_KEY`` clipped to the speed limits where
+    the input holds it. A clear ``ValueError`` for a wrong dtype, shape or range."""
+    out = []
+    for key in ACTION_KEYS:
+        index = tensordict.get(key)
+        if index.dtype.is_floating_point or index.dtype == torch.bool:
+            raise ValueError(f"{key} must hold integer bin indices, got dtype {index.dtype}")
+        if tuple(index.shape) != shape:
+            raise ValueError(f"{key} must have shape {list(shape)}, got {list(index.shape)}")
+        out.append(index)
+    lin, ang = out
+    twist = tensordict.get(TWIST_KEY, None)
+    if twist is not None:  # continuous commands (baselines measuring what the bins cost)
+        r = spec.robots
+        rev = r.max_linear_speed if r.max_reverse_speed is None else r.max_reverse_speed
+        twist = twist.to(device, torch.float32)
+        if tuple(twist.shape) != (*shape, 2):
+            raise ValueError(f"{TWIST_KEY} must have shape {[*shape, 2]}, got {list(twist.shape)}")
+        return (twist[..., 0].clamp(-rev, r.max_linear_speed),
+                twist[..., 1].clamp(-r.max_angular_speed, r.max_angular_speed))
+    if bool(((lin < 0) | (lin >= ACTION_BINS) | (ang < 0) | (ang >= ACTION_BINS)).any()):  # one sync
+        for key, index in zip(ACTION_KEYS, out, strict=True):
+            lo, hi = int(index.min()), int(index.max())
+            if lo < 0 or hi >= ACTION_BINS:
+                raise ValueError(f"{key} must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
+    return bin_speeds(spec, lin, ang)

@@ -22,15 +22,14 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from mrta.envs.actions import ACTION_BINS, ACTION_KEYS, TWIST_KEY, bin_speeds
+from mrta.envs.actions import commands
 from mrta.envs.observation import Observer
-from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.sim import World
+from mrta.envs.specs import env_specs
 from mrta.envs.stage_table import StageTable
 
 
@@ -58,59 +57,10 @@ class MultiRobotEnv(EnvBase):
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self.R, self.G = spec.robots.slots, spec.goals.slots
-        self._make_specs()
+        specs = env_specs(spec, num_envs, self._term_names, self.device)
+        self.observation_spec, self.action_spec = specs.observation, specs.action
+        self.reward_spec, self.done_spec = specs.reward, specs.done
         self._check_spawnable()
-
-    # -- specs ---------------------------------------------------------------------------------
-    def _make_specs(self) -> None:
-        B, R, G, H, L = self.batch_size[0], self.R, self.G, self.spec.observation.history, self.spec.lidar_bins
-        dev = self.device
-        f = lambda *s: Unbounded(shape=(B, R, *s), device=dev)  # noqa: E731
-        flag = lambda *s: Categorical(2, shape=(B, *s), dtype=torch.bool, device=dev)  # noqa: E731
-        obs = {
-            "goals": f(H, 4, G),
-            "others": f(H, R - 1, 4, G),
-            "lidar": f(H, 2, L),
-            "time": f(1),
-            "goal_mask": flag(R, G),
-            "other_mask": flag(R, R - 1),
-        }
-        if self.spec.observation.claimed_flags:
-            obs["goal_claimed"] = f(G)
-        terms = {name: f(1) for name in [*self.rewards.names, *EVENT_TERMS]}
-        agents = Composite(
-            observation=Composite(obs, shape=(B, R), device=dev),
-            active=flag(R, 1),
-            slot_active=flag(R, 1),
-            collision=flag(R, 1),
-            collision_cause=Categorical(len(CONTACT_CAUSES), shape=(B, R, 1), dtype=torch.int64, device=dev),
-            episode_collision_cause=Categorical(len(CONTACT_CAUSES), shape=(B, R, 1), dtype=torch.int64, device=dev),
-            collision_struck=flag(R, 1),
-            reached_goal=flag(R, 1),
-            at_claimed_goal=flag(R, 1),
-            claimed_goal=Unbounded(shape=(B, R, 1), dtype=torch.int64, device=dev),
-            reward_terms=Composite(terms, shape=(B, R), device=dev),
-            shape=(B, R),
-            device=dev,
-        )
-        self.observation_spec = Composite(
-            agents=agents,
-            success=flag(1),
-            episode_collision=flag(1),
-            stage_id=Unbounded(shape=(B, 1), dtype=torch.int64, device=dev),
-            shape=(B,),
-            device=dev,
-        )
-        act = Categorical(ACTION_BINS, shape=(B, R), dtype=torch.int64, device=dev)
-        self.action_spec = Composite(
-            agents=Composite(action=Composite(linear=act, angular=act.clone(), shape=(B, R)), shape=(B, R)),
-            shape=(B,),
-            device=dev,
-        )
-        self.reward_spec = Composite(agents=Composite(reward=f(1), shape=(B, R)), shape=(B,), device=dev)
-        done = {k: flag(1) for k in ("done", "terminated", "truncated")}
-        agent_done = {k: flag(R, 1) for k in ("done", "terminated", "truncated")}
-        self.done_spec = Composite(**done, agents=Composite(agent_done, shape=(B, R)), shape=(B,), device=dev)
 
     def _check_spawnable(self) -> None:
         """Spawn once now, so an arena too crowded for the scenario fails at construction."""
@@ -232,38 +182,9 @@ class MultiRobotEnv(EnvBase):
         noise = lid.noise_std * torch.randn(ranges.shape, generator=self.world.generator, device=self.device)
         return torch.where(robot_active.unsqueeze(-1), (ranges + noise).clamp(lid.range_min, lid.range_max), 0.0)
 
-    def _actions(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """The two action indices as velocity commands (``bin_speeds``); a clear error for a
-        wrong dtype, shape or range."""
-        out = []
-        expected = (*self.batch_size, self.R)
-        for key in ACTION_KEYS:
-            index = tensordict.get(key)
-            if index.dtype.is_floating_point or index.dtype == torch.bool:
-                raise ValueError(f"{key} must hold integer bin indices, got dtype {index.dtype}")
-            if tuple(index.shape) != expected:
-                raise ValueError(f"{key} must have shape {list(expected)}, got {list(index.shape)}")
-            out.append(index)
-        lin, ang = out
-        twist = tensordict.get(TWIST_KEY, None)
-        if twist is not None:  # continuous commands (baselines measuring what the bins cost)
-            r = self.spec.robots
-            rev = r.max_linear_speed if r.max_reverse_speed is None else r.max_reverse_speed
-            twist = twist.to(self.device, torch.float32)
-            if tuple(twist.shape) != (*expected, 2):
-                raise ValueError(f"{TWIST_KEY} must have shape {[*expected, 2]}, got {list(twist.shape)}")
-            return (twist[..., 0].clamp(-rev, r.max_linear_speed),
-                    twist[..., 1].clamp(-r.max_angular_speed, r.max_angular_speed))
-        if bool(((lin < 0) | (lin >= ACTION_BINS) | (ang < 0) | (ang >= ACTION_BINS)).any()):  # one sync
-            for key, index in zip(ACTION_KEYS, out, strict=True):
-                lo, hi = int(index.min()), int(index.max())
-                if lo < 0 or hi >= ACTION_BINS:
-                    raise ValueError(f"{key} must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
-        return bin_speeds(self.spec, lin, ang)
-
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
-        v, omega = self._actions(tensordict)
+        v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
         ev = w.step(v, omega)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)

@@ -20,7 +20,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from mrta.envs.scenario import Reward, ScenarioError
+from mrta.envs.scenario import ScenarioError
+from mrta.envs.scenario_sections import Reward
 
 
 @dataclass

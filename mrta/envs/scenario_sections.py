@@ -1,0 +1,173 @@
+"""The sections of a scenario (``arena``, ``robots``, ``goals``, ...): one frozen dataclass each,
+every field with its unit, default and meaning. ``mrta.envs.scenario.ScenarioSpec`` puts them
+together, checks their ranges and loads them from YAML."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+
+@dataclass(frozen=True)
+class Arena:
+    size: float = 5.0
+    """Side of the square arena in metres; walls bound ``[0, size]^2``."""
+
+
+@dataclass(frozen=True)
+class Robots:
+    slots: int = 4
+    """Agent slots of the environment (fixed for a run; a stage may activate fewer)."""
+    count: int = 4
+    """Active robots in this scenario."""
+    radius: float = 0.2
+    """Collision radius in metres (TurtleBot3 Waffle Pi footprint is about 0.2 m)."""
+    max_linear_speed: float = 0.26
+    """m/s; the last linear bin (action +1) drives forward at this speed."""
+    max_reverse_speed: float | None = None
+    """m/s; the first linear bin (action -1) drives backwards at this speed, and the bins in
+    between are evenly spaced. ``null``: ``max_linear_speed`` (the paper's symmetric mapping,
+    middle bin 0); ``0``: forward only, the 17 bins from 0 to ``max_linear_speed``."""
+    max_angular_speed: float = 1.82
+    """rad/s; action +1 maps to this counter-clockwise turn rate."""
+
+
+@dataclass(frozen=True)
+class Goals:
+    slots: int = 4
+    """Goal slots of the environment (fixed for a run)."""
+    count: int = 4
+    """Active goals (the paper: as many as robots)."""
+    tolerance: float = 0.25
+    """A robot whose centre comes within this distance of a goal reaches it (m)."""
+    resample: Literal["on_success", "every_n_episodes", "every_episode"] = "on_success"
+    """When goals move: after an all-goals episode (paper training), every n (paper test), always."""
+    resample_every: int = 5
+    """n for ``every_n_episodes`` (the paper's test protocol uses 5)."""
+
+
+@dataclass(frozen=True)
+class StaticObstacles:
+    circles: int = 6
+    """Number of cylinders."""
+    boxes: int = 6
+    """Number of rectangles."""
+    circle_radius: tuple[float, float] = (0.1, 0.25)
+    """Uniform range of cylinder radii (m)."""
+    box_half_size: tuple[float, float] = (0.1, 0.25)
+    """Uniform range of each rectangle half side (m), drawn per side."""
+    rotate_boxes: bool = True
+    """Rectangles get a uniform random yaw; False keeps them axis-aligned."""
+    circle_slots: int | None = None
+    """Cylinder slots (a later stage may use up to this many); default: ``circles``."""
+    box_slots: int | None = None
+    """Rectangle slots; default: ``boxes``."""
+
+
+@dataclass(frozen=True)
+class MovingObstacles:
+    count: int = 2
+    """Number of moving cylinders."""
+    radius: float = 0.2
+    """Their radius (m)."""
+    speed: float = 0.2
+    """Their speed (m/s)."""
+    motion: Literal["bounce", "waypoints"] = "bounce"
+    """``bounce``: straight lines reflected by walls and obstacles; ``waypoints``: random targets."""
+    slots: int | None = None
+    """Moving-obstacle slots; default: ``count``."""
+
+
+@dataclass(frozen=True)
+class Spawn:
+    obstacle_gap: float = 0.45
+    """Minimum free gap between obstacles and from obstacles to walls (m), so robots can pass."""
+    robot_clearance: float = 0.15
+    """Minimum free gap around a spawned robot to any obstacle, wall or robot (m)."""
+    goal_clearance: float = 0.1
+    """Minimum free gap between a parked robot on a goal and any obstacle or wall (m)."""
+    min_robot_goal_distance: float = 1.0
+    """No goal closer than this to any robot at spawn (m)."""
+    max_robot_goal_distance: float | None = None
+    """Optional upper bound on each robot's distance to its nearest goal at spawn (m)."""
+    moving_clearance: float = 0.6
+    """Minimum distance from a moving obstacle to a robot or goal at spawn (m)."""
+    attempts: int = 64
+    """Candidate positions drawn per entity per round (vectorized rejection sampling)."""
+    rounds: int = 32
+    """Rounds of candidates before the arena is declared too crowded."""
+
+
+@dataclass(frozen=True)
+class Episode:
+    t_max: float = 120.0
+    """Episode time limit in seconds (paper: 120 s); reaching it truncates."""
+    control_period: float = 0.1
+    """Seconds between two actions."""
+    substeps: int | None = None
+    """Integration sub-steps per action; default: the fewest that keep every relative motion
+    under a quarter of the thinnest collision margin (no tunnelling)."""
+    collision_rule: Literal["end_episode", "end_agent"] = "end_episode"
+    """``end_episode``: any collision ends the episode for all (paper); ``end_agent``: only
+    the robot that collided stops, parked as an obstacle."""
+
+
+@dataclass(frozen=True)
+class Lidar:
+    beams: int = 360
+    """Beams over 360 degrees (LDS-01: 360)."""
+    range_min: float = 0.12
+    """Readings below this are reported as this (m)."""
+    range_max: float = 3.5
+    """Readings beyond this are reported as this (m)."""
+    noise_std: float = 0.0
+    """Std of additive Gaussian noise on each reading (m)."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    history: int = 1
+    """Frames of goal and lidar features stacked, newest first (paper: 75)."""
+    lidar_bins: int | None = None
+    """Lidar readings in the observation after min-pooling adjacent beams; default: ``beams``."""
+    claimed_flags: bool = True
+    """Add a per-goal 'claimed' flag (not in the paper; see docs/paper-deviations.md)."""
+    hide_claimed: bool = False
+    """Mask a claimed goal out of every other robot's observation (goal_mask), as if the claim were broadcast
+    and the goal removed from the task list; the robot parked on it stays visible to the lidar."""
+
+
+@dataclass(frozen=True)
+class Reward:
+    goal: float = 100.0
+    """Reward for reaching an unclaimed goal (eq. 3)."""
+    occupied_goal: float = 0.0
+    """Reward, instead of the motion terms, while at a goal another robot holds (eq. 3)."""
+    collision: float = -100.0
+    """Reward for colliding (eq. 3)."""
+    terms: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {
+            "distance": {"weight": 1.0},
+            "heading": {"weight": 1.0},
+            "obstacle": {"weight": 1.0},
+            "others": {"weight": 1.0},
+            "time": {"weight": 1.0},
+        }
+    )
+    """Motion terms ``name: {weight: w, param: value}``, summed while moving (eq. 3-8);
+    names from ``mrta.envs.rewards.REWARD_TERMS`` or ``package.module:function``."""
+
+
+@dataclass(frozen=True)
+class Sim:
+    backend: Literal["torch", "pymunk"] = "torch"
+    """``torch``: the batched kinematic world (fast, for training). ``pymunk``: the same world with
+    contact physics, one ``pymunk.Space`` per arena (CPU only; for checking a trained policy)."""
+    compile: Literal["auto", True, False] = "auto"
+    """torch.compile the simulator kernels (lidar, physics sub-step, spawn distances): ``true``,
+    ``false``, or ``auto``: compiled from ``AUTO_COMPILE_MIN_ENVS`` arenas on (below that the
+    seconds of compiling outweigh the gain), eager with one warning where compiling fails (no
+    C++ compiler), and eager when the environment variable ``MRTA_SIM_COMPILE=0`` is set (the
+    test suite sets it)."""
+    pymunk_steps: int = 5
+    """pymunk backend: physics steps per world sub-step (0.1 s control period / 5 = 20 ms each)."""
