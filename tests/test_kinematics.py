@@ -80,3 +80,40 @@ def test_wrong_action_shape_is_rejected():
     td["agents", "action", "angular"] = torch.zeros(1, 4, dtype=torch.int64)
     with pytest.raises((ValueError, RuntimeError)):
         env.step(td)
+
+
+@pytest.mark.parametrize("motion", ["bounce", "waypoints"])
+def test_physics_steps_only_used_slots(motion):
+    """The torch backend steps the robot, obstacle and mover slots up to the last used one: the
+    used slots move, collide and bounce as the sub-step over every slot makes them, the unused
+    slots keep their state."""
+    from mrta.envs import make_env
+    from mrta.envs.physics import substep
+
+    env = make_env("full", num_envs=6, sim={"compile": False}, robots={"count": 2},
+                   static_obstacles={"circles": 3, "boxes": 2}, moving_obstacles={"count": 1, "motion": motion})
+    env.reset()
+    w = env.world
+    assert w.spec.substeps == 1
+    gen = torch.Generator().manual_seed(0)
+    hits = 0
+    for _ in range(150):
+        acting = w.robot_active & ~w.robot_done
+        v = torch.where(acting, 0.26, 0.0)  # full speed: into things within the 15 s
+        om = torch.where(acting, (torch.rand(6, w.R, generator=gen) - 0.5), 0.0)
+        before_pos, before_yaw, before_mov = w.robot_pos.clone(), w.robot_yaw.clone(), w.mov_pos.clone()
+        draws = w.generator.get_state()
+        fresh = w.fresh_targets() if motion == "waypoints" else w.mov_target
+        w.generator.set_state(draws)  # the backend draws the same targets
+        pos, yaw, movers, hit = substep(before_pos, before_yaw, v, om, acting.clone(), w.robot_active, w.robot_done,
+                                        w.spec.robots.radius, w.moving_discs(), fresh, w.static_shapes(),
+                                        w.spec.episode.control_period, motion == "waypoints")
+        moving, collided = w.backend.integrate(v, om, acting)
+        assert torch.equal(collided, hit) and torch.equal(moving, acting & ~hit)
+        torch.testing.assert_close(w.robot_pos[:, :2], pos[:, :2], rtol=0, atol=1e-6)
+        torch.testing.assert_close(w.robot_yaw[:, :2], yaw[:, :2], rtol=0, atol=1e-6)
+        torch.testing.assert_close(w.mov_pos[:, :1], movers.pos[:, :1], rtol=0, atol=1e-6)
+        assert torch.equal(w.robot_pos[:, 2:], before_pos[:, 2:]) and torch.equal(w.robot_yaw[:, 2:], before_yaw[:, 2:])
+        assert torch.equal(w.mov_pos[:, 1:], before_mov[:, 1:])
+        hits += int(hit.sum())
+    assert hits > 0  # the comparison covered contacts too

@@ -44,24 +44,37 @@ class TorchBackend:
     def integrate(self, v: Tensor, omega: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
         """Move robots and moving obstacles through one control period in ``spec.substeps``
         sub-steps; a robot stops at its first contact. Returns ``[B, R]`` which robots were
-        still moving at the end, and which collided."""
+        still moving at the end, and which collided.
+
+        Costs what the arenas contain: only the robot, obstacle and mover slots up to the last
+        one active in any arena are stepped (``used_slots``); the slots after them are inactive
+        everywhere, so they neither move nor touch anything, and keep their state."""
         world = self.world
         n_sub = world.spec.substeps
         dt = world.spec.episode.control_period / n_sub
-        moving = acting.clone()
-        collided = torch.zeros_like(acting)
+        R, C, M, S = used_slots(world.robot_active, world.circ_active, world.mov_active, world.box_active)
+        pos, yaw = world.robot_pos[:, :R], world.robot_yaw[:, :R]
+        v, omega, active, done = v[:, :R], omega[:, :R], world.robot_active[:, :R], world.robot_done[:, :R]
+        movers = physics.MovingDiscs(*(t[:, :M] for t in world.moving_discs()))
+        st = world.static_shapes()
+        statics = physics.StaticShapes(st.box_pos[:, :S], st.box_half[:, :S], st.box_yaw[:, :S], st.box_active[:, :S],
+                                       st.circ_pos[:, :C], st.circ_r[:, :C], st.circ_active[:, :C], st.arena_size)
+        moving = acting[:, :R].clone()
+        collided = torch.zeros_like(moving)
         waypoints = world.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
         for _ in range(n_sub):
-            fresh = world.fresh_targets() if waypoints else world.mov_target
-            world.robot_pos, world.robot_yaw, movers, hit = self._substep(
-                world.robot_pos, world.robot_yaw, v, omega, moving, world.robot_active, world.robot_done,
-                world.spec.robots.radius, world.moving_discs(), fresh, world.static_shapes(), dt, waypoints,
+            # drawn for every slot, so a seed gives the same paths whatever the occupancy
+            fresh = world.fresh_targets()[:, :M] if waypoints else movers.target
+            pos, yaw, movers, hit = self._substep(
+                pos, yaw, v, omega, moving, active, done, world.spec.robots.radius, movers, fresh, statics, dt, waypoints,
             )
-            world.set_moving_discs(movers)
             collided |= hit
             moving &= ~hit
-        return moving, collided
-
+        world.robot_pos, world.robot_yaw = _fill(pos, world.robot_pos), _fill(yaw, world.robot_yaw)
+        old = world.moving_discs()
+        world.set_moving_discs(physics.MovingDiscs(*(_fill(new, o) for new, o in zip(movers, old, strict=True))))
+        none = torch.zeros_like(acting)
+        return _fill(moving, none), _fill(collided, none)
 
     def lidar(self, envs: Tensor | None = None) -> Tensor:
         """Noise-free ranges ``[b, R, beams]`` in ``[range_min, range_max]`` (0 for inactive
@@ -95,6 +108,12 @@ class TorchBackend:
         if R < world.R:  # the unused robot slots read 0, as inactive robots do
             ranges = torch.cat((ranges, ranges.new_zeros(b, world.R - R, ranges.shape[2])), dim=1)
         return ranges
+
+
+def _fill(head: Tensor, full: Tensor) -> Tensor:
+    """``head`` (the first slots, dim 1) followed by the rest of ``full``'s slots."""
+    n = head.shape[1]
+    return head if n == full.shape[1] else torch.cat((head, full[:, n:]), dim=1)
 
 
 def used_slots(*active: Tensor) -> list[int]:
