@@ -153,3 +153,27 @@ def test_unused_slots_cost_nothing_and_change_nothing():
     assert torch.equal(w.lidar(), every_slot)
     assert torch.equal(w.lidar(torch.tensor([4, 1])), every_slot[[4, 1]])
     assert (w.lidar()[:, 2:] == 0).all() and (w.lidar()[:, :2] > 0).all()
+
+
+def test_compiled_kernels_keep_compiling_past_dynamos_default_limit():
+    """A kernel sees one shape per curriculum occupancy and call kind, more than dynamo's default
+    of 8 graphs per function; ``compiled`` keeps compiling them (none falls back to eager) and
+    leaves the process-wide limit as it was."""
+    from torch._dynamo.utils import counters
+
+    from mrta.envs.compiling import RECOMPILE_LIMIT, compiled
+
+    def kernel(x):
+        return (x * 2).sum(-1)
+
+    limit = torch._dynamo.config.recompile_limit
+    shapes = range(1, limit + 5)
+    assert len(shapes) < RECOMPILE_LIMIT
+    for fn, expected in ((compiled(kernel, True, backend="eager", dynamic=False), len(shapes)),
+                         (torch.compile(kernel, backend="eager", dynamic=False), limit)):
+        torch._dynamo.reset()
+        before = counters["stats"]["unique_graphs"]
+        for n in shapes:
+            assert torch.equal(fn(torch.ones(2, n)), torch.full((2,), 2.0 * n))
+        assert counters["stats"]["unique_graphs"] - before == expected
+    assert torch._dynamo.config.recompile_limit == limit

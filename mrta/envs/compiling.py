@@ -24,14 +24,38 @@ def compile_mode(setting: bool | str, num_envs: int) -> bool | str:
     return "auto"
 
 
+RECOMPILE_LIMIT = 64
+"""Graphs dynamo keeps per kernel while the simulator calls it. A kernel compiles once per slot
+occupancy (``used_slots``: a curriculum stage each) and per call shape (full batch, reset
+subsets), more than dynamo's default of 8, past which it would run the kernel eagerly."""
+
+
 def compiled(fn, mode: bool | str, **options):
     """``fn`` under ``torch.compile(**options)`` (``True``), as it is (``False``), or, for
-    ``"auto"``, compiled with a fall-back to ``fn`` if compiling fails."""
+    ``"auto"``, compiled with a fall-back to ``fn`` if compiling fails. The compiled calls run
+    with dynamo's recompile limit at ``RECOMPILE_LIMIT`` (restored after each call)."""
     if mode is False:
         return fn
     if mode is True:
-        return torch.compile(fn, **options)
-    return _CompiledOrEager(fn, torch.compile(fn, **options))
+        return _Compiled(torch.compile(fn, **options))
+    return _CompiledOrEager(fn, _Compiled(torch.compile(fn, **options)))
+
+
+class _Compiled:
+    """A compiled function called with the recompile limit raised to ``RECOMPILE_LIMIT`` for the
+    call only (setting the config attribute costs microseconds; ``config.patch`` ten times more)."""
+
+    def __init__(self, compiled_fn) -> None:
+        self.compiled_fn = compiled_fn
+
+    def __call__(self, *args, **kwargs):
+        config = torch._dynamo.config
+        old = config.recompile_limit
+        config.recompile_limit = max(old, RECOMPILE_LIMIT)
+        try:
+            return self.compiled_fn(*args, **kwargs)
+        finally:
+            config.recompile_limit = old
 
 
 class _CompiledOrEager:
