@@ -47,3 +47,18 @@ def test_readme_bag_command_runs(workdir):
                          timeout=300)
     assert res.returncode == 0 and "30 control steps" in res.stdout, res.stderr
     assert (workdir / "tb3_commands").is_dir()
+
+
+def test_readme_layout_table_matches_the_tree():
+    """Every path the layout table names exists, and every module of the package is in it (by
+    itself or by its directory)."""
+    text = (ROOT / "README.md").read_text().split("## Layout", 1)[1].split("\n## ", 1)[0]
+    paths = re.findall(r"^\| `([^`]+)` \|", text, flags=re.M)
+    assert paths, "no layout table"
+    missing = [p for p in paths if not (ROOT / p).exists()]
+    assert not missing, f"the layout table names paths that do not exist: {missing}"
+    named = {p.rstrip("/") for p in paths}
+    unlisted = [str(m.relative_to(ROOT)) for m in sorted((ROOT / "mrta").rglob("*.py"))
+                if m.name != "__init__.py" and str(m.relative_to(ROOT)) not in named
+                and str(m.parent.relative_to(ROOT)) not in named]
+    assert not unlisted, f"modules missing from the README layout table: {unlisted}"
