@@ -113,8 +113,8 @@ def beam_kernel(
     for s in range(ox.shape[2]):
         # Slab test in the box frame, written with one division per beam: the beam direction
         # (dx, dy) enters slab x at nx / |dx| and leaves it at fx / |dx| (same for y), and the
-        # comparisons between those times are cross-multiplied. (Reciprocals used twice made
-        # inductor write them to memory: 12 [B, R, N] buffers for 6 boxes.)
+        # comparisons between those times are cross-multiplied, so no reciprocal is read twice
+        # and inductor keeps every intermediate in registers (benchmarks/RESULTS.md).
         c, sn = rel_cos[:, :, s : s + 1], rel_sin[:, :, s : s + 1]
         dx = c * beam_cos - sn * beam_sin
         dy = sn * beam_cos + c * beam_sin
