@@ -7,6 +7,8 @@ from conftest import MAX, MID, empty_env, place, step
 from mrta.envs import ScenarioError, load_scenario, make_env
 from mrta.envs.rewards import (
     RewardInputs,
+    assign_goals,
+    assigned_progress_term,
     distance_term,
     heading_term,
     obstacle_term,
@@ -30,6 +32,8 @@ def inputs(**kw):
         time=torch.tensor([60.0]),
         t_max=torch.tensor([120.0]),
         control_period=0.1,
+        claimable=torch.tensor([[True, True]]),
+        driving=torch.tensor([[True, True]]),
     )
     base.update(kw)
     return RewardInputs(**base)
@@ -113,3 +117,39 @@ def test_custom_term_by_dotted_path(tmp_path, monkeypatch):
 def test_bad_reward_config(terms, match):
     with pytest.raises(ScenarioError, match=match):
         make_env(load_scenario("single", reward={"terms": terms}))
+
+
+@pytest.mark.parametrize("robots,goals", [(4, 4), (3, 5), (5, 3), (1, 4)])
+def test_assign_goals_is_a_minimum_cost_matching(robots, goals):
+    """Against scipy's Hungarian solver on random costs and masks: the same total cost over the
+    driving robots and unclaimed goals, as many robots matched as can be, distinct goals."""
+    from scipy.optimize import linear_sum_assignment
+
+    gen = torch.Generator().manual_seed(robots * 10 + goals)
+    B = 300
+    cost = torch.rand(B, robots, goals, generator=gen) * 5
+    rmask = torch.rand(B, robots, generator=gen) < 0.8
+    gmask = torch.rand(B, goals, generator=gen) < 0.7
+    goal, has = assign_goals(cost, rmask, gmask)
+    for b in range(B):
+        r_idx, g_idx = rmask[b].nonzero().squeeze(-1), gmask[b].nonzero().squeeze(-1)
+        rows, cols = linear_sum_assignment(cost[b][r_idx][:, g_idx].numpy())
+        assert int(has[b].sum()) == len(rows)
+        mine = goal[b][has[b]]
+        assert len(set(mine.tolist())) == len(mine) and bool(gmask[b][mine].all()) and not bool(has[b][~rmask[b]].any())
+        ours = float(cost[b][has[b]].gather(-1, mine.unsqueeze(-1)).sum())
+        assert ours == pytest.approx(float(cost[b][r_idx][:, g_idx][rows, cols].sum()), abs=1e-4)
+
+
+def test_assigned_progress_follows_the_teams_allocation():
+    """Two robots, two goals: robot 1 is nearest to both, but the best allocation sends robot 0
+    to goal 1 (its nearest is goal 0, which robot 1 takes), so it earns progress towards goal 1."""
+    prev = torch.tensor([[[1.0, 1.5], [0.5, 3.0]]])  # robot 0: 1.0 / 1.5, robot 1: 0.5 / 3.0
+    now = torch.tensor([[[1.1, 1.4], [0.4, 3.0]]])
+    x = inputs(prev_dist=prev, dist=now)
+    assert assigned_progress_term(x)[0].tolist() == pytest.approx([10 * 0.1, 10 * 0.1])
+    assert progress_term(inputs(prev_dist=prev, dist=now, target=torch.tensor([[0, 0]])))[0, 0].item() == pytest.approx(-1.0)
+    parked = inputs(prev_dist=prev, dist=now, driving=torch.tensor([[True, False]]))
+    assert assigned_progress_term(parked)[0].tolist() == pytest.approx([-1.0, 0.0])  # robot 0 alone: goal 0
+    taken = inputs(prev_dist=prev, dist=now, claimable=torch.tensor([[False, True]]), driving=torch.tensor([[True, True]]))
+    assert assigned_progress_term(taken)[0].tolist() == pytest.approx([1.0, 0.0])  # one goal left: robot 0's

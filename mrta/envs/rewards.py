@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -50,6 +52,10 @@ class RewardInputs:
     """``[B]`` the episode's time limit."""
     control_period: float
     """Seconds per step."""
+    claimable: Tensor
+    """``[B, G]`` active goals nobody holds (after this step's claims)."""
+    driving: Tensor
+    """``[B, R]`` robots still driving after this step (active, not parked on a goal)."""
 
     def at_target(self, x: Tensor) -> Tensor:
         """``x[b, r, target[b, r]]`` for a ``[B, R, G]`` tensor."""
@@ -120,6 +126,61 @@ def time_term(x: RewardInputs, *, mode: str = "negative") -> Tensor:
 def progress_term(x: RewardInputs, *, scale: float = 10.0) -> Tensor:
     """Not in the paper: potential-based progress ``scale * (d_{t-1} - d_t)`` towards the nearest goal."""
     return torch.where(x.has_target, scale * (x.at_target(x.prev_dist) - x.at_target(x.dist)), 0.0)
+
+
+@register_reward_term("assigned_progress")
+def assigned_progress_term(x: RewardInputs, *, scale: float = 10.0) -> Tensor:
+    """Not in the paper: ``progress`` towards the goal the team's best allocation gives each robot
+    instead of its nearest goal: the driving robots are matched to the unclaimed goals so that
+    their summed straight-line distance one step earlier is smallest (``assign_goals``, re-solved
+    every step: the allocation of the Hungarian baselines), and each robot earns ``scale * (d_{t-1}
+    - d_t)`` towards its match; 0 for a robot left without a goal."""
+    goal, has = assign_goals(x.prev_dist, x.driving, x.claimable)
+    gain = x.prev_dist.gather(-1, goal.unsqueeze(-1)) - x.dist.gather(-1, goal.unsqueeze(-1))
+    return torch.where(has, scale * gain.squeeze(-1), 0.0)
+
+
+_PERMUTATIONS: dict[tuple[int, int, torch.device], Tensor] = {}
+MAX_PERMUTATIONS = 5040
+"""``assign_goals`` enumerates matchings up to this many (7 goals for 7 robots)."""
+
+
+def assign_goals(cost: Tensor, robots: Tensor, goals: Tensor) -> tuple[Tensor, Tensor]:
+    """A minimum-total-cost matching of the ``robots`` (``[B, R]`` mask) to distinct ``goals``
+    (``[B, G]`` mask) under ``cost`` (``[B, R, G]``, finite), as many robots matched as there are
+    goals to match them to. Returns each robot's goal index ``[B, R]`` and whether it has one.
+
+    Every matching of the slots is scored at once (``G! / (G - R)!`` of them: 24 for four robots
+    and four goals), so a batch costs one gather and one ``argmin``; larger slot counts than
+    ``MAX_PERMUTATIONS`` matchings are refused. Ties go to the first matching in lexicographic order.
+    """
+    B, R, G = cost.shape
+    transpose = G < R  # match goals to robots instead: fewer matchings
+    if transpose:
+        cost, robots, goals = cost.transpose(1, 2), goals, robots
+        R, G = G, R
+    count = math.perm(G, R)
+    if count > MAX_PERMUTATIONS:
+        raise ScenarioError(f"assign_goals: {R} x {G} slots have {count} matchings (at most {MAX_PERMUTATIONS})")
+    key = (R, G, cost.device)
+    if key not in _PERMUTATIONS:
+        _PERMUTATIONS[key] = torch.tensor(list(itertools.permutations(range(G), R)), device=cost.device).view(-1, R)
+    perms = _PERMUTATIONS[key]  # [P, R]: goal of each robot
+    # an unavailable goal costs more than any real distance; a robot that needs none costs nothing
+    big = cost.abs().amax().clamp_min(1.0) * (R + 1)
+    c = torch.where(goals.unsqueeze(1), cost, big) * robots.unsqueeze(-1)
+    total = c.gather(2, perms.T.unsqueeze(0).expand(B, -1, -1)).sum(1)  # [B, P]
+    best = perms[total.argmin(-1)]  # [B, R]
+    matched = robots & goals.gather(1, best)
+    if not transpose:
+        return best, matched
+    # back from goals -> robots to robots -> goals
+    robot_goal = torch.zeros(B, G, dtype=torch.long, device=cost.device)
+    has = torch.zeros(B, G, dtype=torch.bool, device=cost.device)
+    rows = torch.arange(B, device=cost.device).unsqueeze(-1).expand(-1, R)
+    robot_goal[rows, best] = torch.arange(R, device=cost.device).expand(B, -1)
+    has[rows, best] = matched
+    return robot_goal, has
 
 
 def _resolve(name: str) -> TermFn:
