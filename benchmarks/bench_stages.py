@@ -1,8 +1,9 @@
 """What each curriculum stage costs: ``env.rollout`` env-steps/s per stage, in the training world
 (the scenario's slots, the stage set as the trainer sets it) and in a world sized to the stage.
 
-For every stage of ``--curriculum`` on the training scenario of ``--preset`` (``env.scenario`` with
-``env.overrides``: 90 lidar bins for the default preset):
+For every stage of ``--curriculum`` on the collectors' environment of ``--preset`` (``env.scenario``
+with ``env.overrides`` and the curriculum's slots, as the trainer builds it; 90 lidar bins and
+``env.compile`` for the default preset):
 
   training   the full-slot world with ``set_stage(**stage_kwargs(i))``, replayed stages included:
              what training runs
@@ -34,10 +35,12 @@ def _world(preset: str, curriculum: str, stage: int, world: str) -> tuple[object
     from mrta.config import merge
     from mrta.curriculum import CurriculumScheduler, load_curriculum
     from mrta.envs import load_scenario
-    from mrta.train.config import load_train_config
+    from mrta.train.config import env_overrides, load_train_config
 
     cfg = load_train_config([f"preset={preset}", f"curriculum={curriculum}"])
-    spec = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+    # the collectors' environment, as the trainer builds it (curriculum slots, single frames)
+    over = merge(env_overrides(cfg), {"observation": {"history": 1}, "sim": {"compile": cfg.env.compile}})
+    spec = load_scenario(cfg.env.scenario, **over)
     kwargs = CurriculumScheduler(load_curriculum(cfg.curriculum, spec)).stage_kwargs(stage)
     if world == "training":
         return spec, kwargs
@@ -58,11 +61,10 @@ def run_one(preset: str, curriculum: str, stage: int, world: str, num_envs: int,
     import torch
 
     from mrta.envs import MultiRobotEnv
-    from mrta.envs.scenario import load_scenario
 
     torch.set_num_threads(threads)
     spec, kwargs = _world(preset, curriculum, stage, world)
-    env = MultiRobotEnv(load_scenario(spec, sim={"compile": True}), num_envs=num_envs)
+    env = MultiRobotEnv(spec, num_envs=num_envs)
     env.set_stage(**kwargs)
     env.set_seed(0)
     env.reset()
@@ -93,9 +95,8 @@ def main() -> None:
         return
     if a.stages is None:
         from mrta.curriculum import load_curriculum
-        from mrta.envs import load_scenario
 
-        a.stages = list(range(len(load_curriculum(a.curriculum, load_scenario("full")).stages)))
+        a.stages = list(range(len(load_curriculum(a.curriculum).stages)))
     print("| stage | " + " | ".join(f"{w} env-steps/s" for w in a.worlds) + " | stage / sized |")
     print("| --- | " + " | ".join("---:" for _ in a.worlds) + " | ---: |")
     for stage in a.stages:
@@ -104,7 +105,10 @@ def main() -> None:
             cmd = [sys.executable, __file__, "--one", str(stage), world, "--preset", a.preset, "--curriculum",
                    a.curriculum, "--num-envs", str(a.num_envs), "--steps", str(a.steps), "--repeats",
                    str(a.repeats), "--threads", str(a.threads)]
-            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:
+                sys.exit(f"stage {stage}, world {world} failed:\n{res.stderr[-3000:]}")
+            out = res.stdout
             rates[world] = json.loads(out.strip().splitlines()[-1])["env_steps_per_s"]
         ratio = f"{rates['stage'] / rates['sized']:.2f}" if {"stage", "sized"} <= rates.keys() else ""
         print(f"| {stage} | " + " | ".join(f"{rates[w]:,.0f}" for w in a.worlds) + f" | {ratio} |", flush=True)

@@ -91,7 +91,8 @@ def test_physics_steps_only_used_slots(motion):
     from mrta.envs.physics import substep
 
     env = make_env("full", num_envs=6, sim={"compile": False}, robots={"count": 2},
-                   static_obstacles={"circles": 3, "boxes": 2}, moving_obstacles={"count": 1, "motion": motion})
+                   static_obstacles={"circles": 3, "boxes": 2, "circle_slots": 6, "box_slots": 6},
+                   moving_obstacles={"count": 1, "slots": 3, "motion": motion})
     env.reset()
     w = env.world
     assert w.spec.substeps == 1
@@ -101,7 +102,8 @@ def test_physics_steps_only_used_slots(motion):
         acting = w.robot_active & ~w.robot_done
         v = torch.where(acting, 0.26, 0.0)  # full speed: into things within the 15 s
         om = torch.where(acting, (torch.rand(6, w.R, generator=gen) - 0.5), 0.0)
-        before_pos, before_yaw, before_mov = w.robot_pos.clone(), w.robot_yaw.clone(), w.mov_pos.clone()
+        before_pos, before_yaw = w.robot_pos.clone(), w.robot_yaw.clone()
+        before_mov = [t.clone() for t in (w.mov_pos, w.mov_vel, w.mov_target)]
         draws = w.generator.get_state()
         fresh = w.fresh_targets() if motion == "waypoints" else w.mov_target
         w.generator.set_state(draws)  # the backend draws the same targets
@@ -112,8 +114,11 @@ def test_physics_steps_only_used_slots(motion):
         assert torch.equal(collided, hit) and torch.equal(moving, acting & ~hit)
         torch.testing.assert_close(w.robot_pos[:, :2], pos[:, :2], rtol=0, atol=1e-6)
         torch.testing.assert_close(w.robot_yaw[:, :2], yaw[:, :2], rtol=0, atol=1e-6)
-        torch.testing.assert_close(w.mov_pos[:, :1], movers.pos[:, :1], rtol=0, atol=1e-6)
+        for now, ref, before in zip((w.mov_pos, w.mov_vel, w.mov_target), (movers.pos, movers.vel, movers.target),
+                                    before_mov, strict=True):
+            torch.testing.assert_close(now[:, :1], ref[:, :1], rtol=0, atol=1e-6)
+            assert torch.equal(now[:, 1:], before[:, 1:])  # unused mover slots keep their state
         assert torch.equal(w.robot_pos[:, 2:], before_pos[:, 2:]) and torch.equal(w.robot_yaw[:, 2:], before_yaw[:, 2:])
-        assert torch.equal(w.mov_pos[:, 1:], before_mov[:, 1:])
+        assert w.circ_pos.shape[1] == 6 and w.box_pos.shape[1] == 6  # slots beyond the used ones
         hits += int(hit.sum())
     assert hits > 0  # the comparison covered contacts too

@@ -43,7 +43,9 @@ def compiled(fn, mode: bool | str, **options):
 
 class _Compiled:
     """A compiled function called with the recompile limit raised to ``RECOMPILE_LIMIT`` for the
-    call only (setting the config attribute costs microseconds; ``config.patch`` ten times more)."""
+    call only (setting the config attribute costs microseconds; ``config.patch`` ten times more).
+    The limit is dynamo's process-wide setting: threads calling kernels at once would see each
+    other's; an environment steps its kernels from one thread."""
 
     def __init__(self, compiled_fn) -> None:
         self.compiled_fn = compiled_fn
