@@ -26,7 +26,7 @@ ppo:
   lmbda: 1.0                  # Algorithm 1 uses the plain discounted return minus the value
   epochs: 5                   # Table 1
   minibatch_size: 4096        # Table 1 batch size
-  microbatch_size: 512        # 8 forward/backward passes per Table 1 minibatch, gradients summed: 1/8 of the memory
+  microbatch_size: 128        # 32 forward/backward passes per Table 1 minibatch, gradients summed (memory: benchmarks/RESULTS.md)
   lr: 0.00001                 # Table 1
   lr_decay: 0.96              # Table 1
   lr_decay_steps: 1000        # Table 1
