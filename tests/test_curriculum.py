@@ -215,6 +215,18 @@ def test_training_with_a_curriculum_promotes_logs_and_resumes(tmp_path):
     assert resumed["curriculum"]["episodes_in_stage"] > state["episodes_in_stage"]
 
 
+@pytest.mark.parametrize("final_only, validations", [("true", 0), ("false", 2)])
+def test_validation_waits_for_the_last_stage(tmp_path, final_only, validations):
+    path = tmp_path / "stuck.yaml"  # the first stage is never completed
+    path.write_text(yaml.safe_dump(curriculum({"measure": "success_rate", "threshold": 1.0, "window": 10**6})))
+    args = ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=cur", f"curriculum={path}", "eval.every_frames=256",
+            "eval.episodes=2", "eval.num_envs=2", f"eval.final_stage_only={final_only}"]
+    assert main(args) == 0
+    events = tmp_path / "cur" / "events.log"  # written at the first event
+    assert (events.read_text() if events.exists() else "").count("validation at") == validations
+    assert (tmp_path / "cur" / "checkpoints" / "best.pt").is_file() == bool(validations)
+
+
 def test_every_key_of_the_shipped_curricula_is_commented():
     from mrta.curriculum.stages import CURRICULUM_DIR
 

@@ -66,3 +66,4 @@ eval:
   episodes: 200               # validation episodes per evaluation
   seed: 1001                  # validation seed (docs/results.md#seeds); never the seed results are reported on
   num_envs: 100               # arenas run together (divides episodes)
+  final_stage_only: true      # with a curriculum, validate only from its last stage on

@@ -145,6 +145,10 @@ class ValidationConfig:
     """Seeds them; keep it apart from the seeds results are reported on."""
     num_envs: int = 100
     """Arenas run together (must divide episodes)."""
+    final_stage_only: bool = True
+    """With a curriculum, validate only once training is in its last stage: validation runs the
+    target task, which an earlier stage's policy is not yet trained for, and each evaluation
+    stops training while it runs."""
 
 
 @dataclass(frozen=True)

@@ -427,6 +427,10 @@ class Trainer:
         return current
 
     @PER_HEAD_LOG_PROBS
+    def validating(self) -> bool:
+        """Whether validation runs now (``eval.final_stage_only``: not before the last stage)."""
+        return not (self.cfg.eval.final_stage_only and self.scheduler is not None and not self.scheduler.final)
+
     def validate(self) -> dict[str, float]:
         """Deterministic episodes of the current policy on the validation seed, on the target
         task (``env.scenario`` with ``env.overrides``, new goals every episode), through the
@@ -524,7 +528,7 @@ class Trainer:
                     metrics["train/success_rate_window"] = success
                 if cfg.eval.every_frames:  # best.pt on validation episodes
                     success = None
-                    if self.counters.frames >= self.counters.next_validation or done:
+                    if (self.counters.frames >= self.counters.next_validation or done) and self.validating():
                         v = cfg.eval.every_frames
                         self.counters.next_validation = (self.counters.frames // v + 1) * v
                         val = self.validate()
