@@ -135,21 +135,21 @@ def test_unused_slots_cost_nothing_and_change_nothing():
     """The backend casts rays only up to the last used robot and shape slots; the readings equal
     the ray cast over every slot (the unused ones invisible), and unused robots read 0."""
     from mrta.envs import make_env
-    from mrta.envs.lidar import beam_angles, cast_rays
+    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
 
     env = make_env("full", num_envs=6, sim={"compile": False}, robots={"count": 2},
                    static_obstacles={"circles": 3, "boxes": 2}, moving_obstacles={"count": 1})
     env.reset()
     w = env.world
     R = w.R
-    centers = torch.cat((w.circ_pos, w.mov_pos, w.robot_pos), 1)
-    radii = torch.cat((w.circ_r, w.mov_r, torch.full_like(w.robot_pos[..., 0], w.spec.robots.radius)), 1)
     visible = torch.cat((w.circ_active, w.mov_active, w.robot_active), 1).unsqueeze(1).expand(-1, R, -1).clone()
     visible[:, :, -R:] &= ~torch.eye(R, dtype=torch.bool)
+    circles = Circles(torch.cat((w.circ_pos, w.mov_pos, w.robot_pos), 1),
+                      torch.cat((w.circ_r, w.mov_r, torch.full_like(w.robot_pos[..., 0], w.spec.robots.radius)), 1), visible)
     ang = beam_angles(w.spec.lidar.beams)
-    every_slot = cast_rays(w.robot_pos, w.robot_yaw, centers, radii, visible, w.box_pos, w.box_half, w.box_yaw,
-                           w.box_active, w.robot_active, w.arena_size, ang.cos(), ang.sin(), w.spec.lidar.range_min,
-                           w.spec.lidar.range_max)
+    beams = Beams(ang.cos(), ang.sin(), w.spec.lidar.range_min, w.spec.lidar.range_max)
+    every_slot = cast_rays(w.robot_pos, w.robot_yaw, circles, Boxes(w.box_pos, w.box_half, w.box_yaw, w.box_active),
+                           w.robot_active, w.arena_size, beams)
     assert torch.equal(w.lidar(), every_slot)
     assert torch.equal(w.lidar(torch.tensor([4, 1])), every_slot[[4, 1]])
     assert (w.lidar()[:, 2:] == 0).all() and (w.lidar()[:, :2] > 0).all()
@@ -177,3 +177,15 @@ def test_compiled_kernels_keep_compiling_past_dynamos_default_limit():
             assert torch.equal(fn(torch.ones(2, n)), torch.full((2,), 2.0 * n))
         assert counters["stats"]["unique_graphs"] - before == expected
     assert torch._dynamo.config.recompile_limit == limit
+
+
+def test_cast_rays_names_a_shape_that_does_not_fit():
+    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
+
+    B, R, K, S = 2, 3, 4, 1
+    ang = beam_angles(8)
+    circles = Circles(torch.zeros(B, K, 2), torch.ones(B, K), torch.ones(B, K, dtype=torch.bool))  # not per robot
+    boxes = Boxes(torch.zeros(B, S, 2), torch.ones(B, S, 2), torch.zeros(B, S), torch.ones(B, S, dtype=torch.bool))
+    with pytest.raises(ValueError, match=r"circles.visible has shape \(2, 4\), expected \(2, 3, 4\)"):
+        cast_rays(torch.zeros(B, R, 2), torch.zeros(B, R), circles, boxes, torch.ones(B, R, dtype=torch.bool),
+                  torch.full((B,), 5.0), Beams(ang.cos(), ang.sin(), 0.1, 3.5))

@@ -138,44 +138,61 @@ def beam_kernel(
     return torch.where(robot_active.unsqueeze(-1), out, 0.0)
 
 
+class Circles(NamedTuple):
+    """The discs a lidar sees: static and moving obstacles and robots, each robot its own view."""
+
+    center: Tensor
+    """``[B, K, 2]``."""
+    radius: Tensor
+    """``[B, K]``."""
+    visible: Tensor
+    """``[B, R, K]`` whether robot ``r`` sees circle ``k`` (False for the robot itself and for
+    inactive slots)."""
+
+
+class Boxes(NamedTuple):
+    """Oriented rectangles."""
+
+    center: Tensor
+    """``[B, S, 2]``."""
+    half: Tensor
+    """``[B, S, 2]`` half extents along the box's own axes."""
+    yaw: Tensor
+    """``[B, S]``."""
+    visible: Tensor
+    """``[B, S]`` active boxes."""
+
+
 def cast_rays(
     origin: Tensor,
     yaw: Tensor,
-    circle_center: Tensor,
-    circle_radius: Tensor,
-    circle_visible: Tensor,
-    box_center: Tensor,
-    box_half: Tensor,
-    box_yaw: Tensor,
-    box_visible: Tensor,
+    circles: Circles,
+    boxes: Boxes,
     robot_active: Tensor,
     arena_size: Tensor,
-    beam_cos: Tensor,
-    beam_sin: Tensor,
-    range_min: float,
-    range_max: float,
+    beams: Beams,
     kernel=beam_kernel,
 ) -> Tensor:
-    """Distance along every beam of every robot to the nearest surface.
+    """Distance along every beam of every robot to the nearest surface: ``[B, R, N]``, clipped
+    to ``[beams.range_min, beams.range_max]`` (inside a shape reads ``range_min``), all zeros for
+    an inactive robot.
 
     Args:
         origin: ``[B, R, 2]`` lidar positions (the robot centres).
         yaw: ``[B, R]`` robot headings.
-        circle_center, circle_radius: ``[B, K, 2]`` and ``[B, K]`` circles (static and moving
-            obstacles, robots).
-        circle_visible: ``[B, R, K]`` whether robot ``r`` sees circle ``k`` (False for the robot
-            itself and for inactive slots).
-        box_center, box_half, box_yaw: ``[B, S, 2]``, ``[B, S, 2]``, ``[B, S]`` oriented boxes.
-        box_visible: ``[B, S]`` active boxes.
-        robot_active: ``[B, R]``; inactive robots read all zeros.
+        circles, boxes: the shapes; shapes are checked against ``origin``'s batch.
+        robot_active: ``[B, R]``.
         arena_size: ``[B]`` side ``L`` of the square arena ``[0, L]^2``; its walls bound every beam.
-        beam_cos, beam_sin: ``[N]`` beam directions in the robot frame.
-        range_min, range_max: readings are clipped to this range (0 inside a shape reads ``range_min``).
+        beams: the beam directions in the robot frame and the readings' range.
         kernel: ``beam_kernel`` or its compiled version.
-
-    Returns:
-        ``[B, R, N]`` distances.
     """
-    terms = pair_terms(origin, yaw, circle_center, circle_radius, box_center, box_yaw)
-    beams = Beams(beam_cos, beam_sin, range_min, range_max)
-    return kernel(origin, terms, circle_visible, box_half, box_visible, robot_active, arena_size, beams)
+    B, R = yaw.shape
+    K, S = circles.radius.shape[1], boxes.yaw.shape[1]
+    for name, t, shape in (("origin", origin, (B, R, 2)), ("circles.center", circles.center, (B, K, 2)),
+                           ("circles.visible", circles.visible, (B, R, K)), ("boxes.center", boxes.center, (B, S, 2)),
+                           ("boxes.half", boxes.half, (B, S, 2)), ("boxes.visible", boxes.visible, (B, S)),
+                           ("robot_active", robot_active, (B, R)), ("arena_size", arena_size, (B,))):
+        if tuple(t.shape) != shape:
+            raise ValueError(f"cast_rays: {name} has shape {tuple(t.shape)}, expected {shape}")
+    terms = pair_terms(origin, yaw, circles.center, circles.radius, boxes.center, boxes.yaw)
+    return kernel(origin, terms, circles.visible, boxes.half, boxes.visible, robot_active, arena_size, beams)

@@ -12,7 +12,7 @@ from torch import Tensor
 
 from mrta.envs import physics
 from mrta.envs.compiling import compile_mode, compiled
-from mrta.envs.lidar import beam_angles, beam_kernel, cast_rays
+from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, beam_kernel, cast_rays
 
 FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
@@ -27,7 +27,7 @@ class TorchBackend:
         self.world = world
         spec, B, dev = world.spec, world.B, world.device
         ang = beam_angles(spec.lidar.beams, device=dev)
-        self.beam_cos, self.beam_sin = torch.cos(ang), torch.sin(ang)
+        self.beams = Beams(torch.cos(ang), torch.sin(ang), spec.lidar.range_min, spec.lidar.range_max)
         self._eye = torch.eye(world.R, dtype=torch.bool, device=dev)
         # full batch: one static shape; reset subsets: any size, one dynamic compilation
         mode = compile_mode(spec.sim.compile, B)
@@ -94,17 +94,14 @@ class TorchBackend:
         if R == 0:
             return world.robot_pos.new_zeros(b, world.R, world.spec.lidar.beams)
         rp, ract = world.robot_pos[sel][:, :R], world.robot_active[sel][:, :R]
-        centers = torch.cat((world.circ_pos[sel][:, :C], world.mov_pos[sel][:, :M], rp), dim=1)
-        radii = torch.cat((world.circ_r[sel][:, :C], world.mov_r[sel][:, :M], torch.full_like(rp[..., 0], world.spec.robots.radius)), 1)
-        vis_shape = torch.cat((world.circ_active[sel][:, :C], world.mov_active[sel][:, :M], ract), dim=1)  # [b, K]
-        visible = vis_shape.unsqueeze(1).expand(-1, R, -1).clone()
-        visible[:, :, -R:] &= ~self._eye[:R, :R]
-        lid = world.spec.lidar
-        boxes = (world.box_pos[sel][:, :S], world.box_half[sel][:, :S], world.box_yaw[sel][:, :S], world.box_active[sel][:, :S])
-        ranges = cast_rays(
-            rp, world.robot_yaw[sel][:, :R], centers, radii, visible, *boxes, ract,
-            world.arena_size[sel], self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, kernel=kernel,
+        circles = Circles(
+            torch.cat((world.circ_pos[sel][:, :C], world.mov_pos[sel][:, :M], rp), dim=1),
+            torch.cat((world.circ_r[sel][:, :C], world.mov_r[sel][:, :M], torch.full_like(rp[..., 0], world.spec.robots.radius)), 1),
+            torch.cat((world.circ_active[sel][:, :C], world.mov_active[sel][:, :M], ract), dim=1).unsqueeze(1).expand(-1, R, -1).clone(),
         )
+        circles.visible[:, :, -R:] &= ~self._eye[:R, :R]  # a robot does not see itself
+        boxes = Boxes(world.box_pos[sel][:, :S], world.box_half[sel][:, :S], world.box_yaw[sel][:, :S], world.box_active[sel][:, :S])
+        ranges = cast_rays(rp, world.robot_yaw[sel][:, :R], circles, boxes, ract, world.arena_size[sel], self.beams, kernel=kernel)
         if R < world.R:  # the unused robot slots read 0, as inactive robots do
             ranges = torch.cat((ranges, ranges.new_zeros(b, world.R - R, ranges.shape[2])), dim=1)
         return ranges
