@@ -107,9 +107,11 @@ def test_physics_steps_only_used_slots(motion):
         draws = w.generator.get_state()
         fresh = w.fresh_targets() if motion == "waypoints" else w.mov_target
         w.generator.set_state(draws)  # the backend draws the same targets
-        pos, yaw, movers, hit = substep(before_pos, before_yaw, v, om, acting.clone(), w.robot_active, w.robot_done,
-                                        w.spec.robots.radius, w.moving_discs(), fresh, w.static_shapes(),
-                                        w.spec.episode.control_period, motion == "waypoints")
+        pos, yaw, movers, hit = substep(before_pos, before_yaw, v=v, w=om, moving=acting.clone(),
+                                        robot_active=w.robot_active, robot_done=w.robot_done,
+                                        robot_radius=w.spec.robots.radius, movers=w.moving_discs(), fresh_target=fresh,
+                                        statics=w.static_shapes(), dt=w.spec.episode.control_period,
+                                        waypoints=motion == "waypoints")
         moving, collided = w.backend.integrate(v, om, acting)
         assert torch.equal(collided, hit) and torch.equal(moving, acting & ~hit)
         torch.testing.assert_close(w.robot_pos[:, :2], pos[:, :2], rtol=0, atol=1e-6)

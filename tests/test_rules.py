@@ -47,3 +47,16 @@ def test_success_when_every_claimable_goal_is_held_and_timeouts_truncate():
                        torch.full((1, 2), -1), torch.zeros(1, 2, dtype=torch.bool), torch.zeros(1, 2, dtype=torch.bool),
                        torch.tensor([True]), torch.tensor([120.0]), torch.tensor([120.0]))
     assert late.truncated.tolist() == [True] and late.terminated.tolist() == [False]
+
+
+def test_a_collision_in_the_step_of_the_last_claim_is_no_success():
+    active = torch.ones(1, 3, dtype=torch.bool)  # three robots, two goals: two claims fill them
+    owner = torch.tensor([[0, 1]])
+    collided = torch.tensor([[False, False, True]])  # the robot left over crashes meanwhile
+    args = (torch.ones(1, 2, dtype=torch.bool), owner, torch.tensor([[False, True, False]]), collided)
+    end = episode_end(active, torch.zeros(1, 3, dtype=torch.bool), *args, torch.tensor([True]), torch.tensor([9.0]),
+                      torch.tensor([120.0]))
+    assert end.success.tolist() == [False] and end.terminated.tolist() == [True]
+    agent = episode_end(active, torch.zeros(1, 3, dtype=torch.bool), *args, torch.tensor([False]), torch.tensor([9.0]),
+                        torch.tensor([120.0]))
+    assert agent.success.tolist() == [True]  # under end_agent the collision ends only that robot

@@ -78,6 +78,18 @@ def test_bfloat16_precision_trains_with_float32_weights(tmp_path):
     assert state["config"]["model"]["precision"] == "bfloat16"
 
 
+def test_the_success_window_best_pt_is_judged_on_is_logged(tmp_path, monkeypatch):
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    monkeypatch.setattr(Trainer, "BEST_WINDOW", 1)
+    cfg = load_train_config(smoke(tmp_path, "exp_name=window"))
+    run_dir, _ = prepare_run_dir(cfg)
+    seen = []
+    Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)]).run()
+    assert all(0.0 <= m["train/success_rate_window"] <= 1.0 for m in seen)
+    assert (run_dir / "logs" / "scalars" / "train" / "success_rate_window.csv").is_file()
+
+
 def first_losses(tmp_path, name):
     from mrta.train.trainer import Trainer, prepare_run_dir
 

@@ -11,7 +11,7 @@ Worker processes start with ``spawn`` and receive the policy weights through sha
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import torch
@@ -81,7 +81,7 @@ def make_collector(
     elif backend == "multiprocess":
         from torchrl.weight_update import SharedMemWeightSyncScheme
 
-        worker_factory = EnvFactory(**{**env_factory.__dict__, "threads": threads_per_worker})
+        worker_factory = replace(env_factory, threads=threads_per_worker)
         collector = MultiSyncCollector(
             [worker_factory] * num_workers,
             policy,

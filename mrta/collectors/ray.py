@@ -18,7 +18,7 @@ import math
 import re
 import socket
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from tensordict import TensorDict
@@ -110,7 +110,7 @@ def make_ray_collector(env_factory, policy, cfg: RayConfig, *, frames_per_batch:
     per batch in all; Ray must be initialised (``init_ray``)."""
     from torchrl.collectors.distributed import RayCollector
 
-    worker_factory = type(env_factory)(**{**env_factory.__dict__, "threads": cfg.num_cpus, "device": "cpu"})
+    worker_factory = replace(env_factory, threads=cfg.num_cpus, device="cpu")
     if any(p.device.type != "cpu" for p in policy.parameters()):
         policy = copy.deepcopy(policy).to("cpu")  # what the actors unpickle must live on CPU
     remote = {"num_cpus": cfg.num_cpus, "num_gpus": cfg.num_gpus or None}

@@ -17,7 +17,7 @@ class EpisodeOutcomes:
     stage_id: torch.Tensor
     """The stage the episode was drawn from (a replayed stage keeps its own id)."""
     success: torch.Tensor
-    """Every active goal claimed, before any episode-ending collision and before T_max."""
+    """The episode was won (``mrta.envs.rules.Ending.success``)."""
     collision: torch.Tensor
     """Some robot collided during the episode (``episode_collision``; under ``end_agent`` the
     episode goes on after it)."""

@@ -43,7 +43,7 @@ def compiled(fn, mode: bool | str, **options):
 
 class _Compiled:
     """A compiled function called with the recompile limit raised to ``RECOMPILE_LIMIT`` for the
-    call only (setting the config attribute costs microseconds; ``config.patch`` ten times more).
+    call only (a plain attribute set and restore: cheaper than ``config.patch`` per call).
     The limit is dynamo's process-wide setting: threads calling kernels at once would see each
     other's; an environment steps its kernels from one thread."""
 

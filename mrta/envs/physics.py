@@ -175,6 +175,7 @@ def contact_causes(
 def substep(
     robot_pos: Tensor,
     robot_yaw: Tensor,
+    *,
     v: Tensor,
     w: Tensor,
     moving: Tensor,

@@ -20,9 +20,9 @@ Bodies (pymunk 7):
 - the lidar casts ``Space.segment_query_first`` rays with a shape filter that skips the robot
   itself.
 
-Everything here loops over arenas and bodies in Python: at 32 arenas about 40x slower than the
-torch backend, and slower still relative to it at larger batches (benchmarks/RESULTS.md); it is
-meant for checking policies, not for training.
+Everything here loops over arenas and bodies in Python, so its cost grows with the batch
+where the torch backend's barely does (benchmarks/RESULTS.md): it is meant for checking
+policies, not for training.
 """
 
 from __future__ import annotations

@@ -42,7 +42,9 @@ class Ending(NamedTuple):
     robot_done: Tensor
     """``[B, R]`` robots that stopped for the episode: parked on a goal, or crashed under ``end_agent``."""
     success: Tensor
-    """``[B]`` every claimable goal is claimed."""
+    """``[B]`` the episode is won: as many goals claimed as the arena can fill
+    (``min(robots, goals)``, each by a distinct robot) and no collision ended the episode in the
+    same step. The one definition: training statistics, the curriculum and evaluation read it."""
     terminated: Tensor
     """``[B]`` success, a collision under ``end_episode``, or every robot stopped."""
     truncated: Tensor
@@ -56,8 +58,8 @@ def episode_end(robot_active: Tensor, robot_done: Tensor, goal_active: Tensor, g
     end_agent = ~end_episode.unsqueeze(-1)
     done = robot_done | claimed | (collided & end_agent)
     n_claimable = torch.minimum(robot_active.sum(-1), goal_active.sum(-1))
-    success = (goal_owner >= 0).sum(-1) >= n_claimable
     crash_end = (collided & ~end_agent).any(-1)
+    success = ((goal_owner >= 0).sum(-1) >= n_claimable) & ~crash_end
     all_stopped = ~(robot_active & ~done).any(-1)
     terminated = success | crash_end | all_stopped
     truncated = (time >= t_max - 1e-6) & ~terminated

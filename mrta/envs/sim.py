@@ -160,8 +160,8 @@ class World:
         return StepEvents(acting, collided, cause, struck, claimed, claims.occupied, success, end.terminated, end.truncated)
 
     def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:
-        """``physics.contact_causes`` of the arenas where some robot collided (a few per step;
-        every arena would cost a seventh of a step at 512 arenas)."""
+        """``physics.contact_causes`` of the arenas where some robot collided only (a few per
+        step), so its cost follows the collisions, not the batch."""
         cause = torch.zeros_like(collided, dtype=torch.long)
         struck = torch.zeros_like(collided)
         rows = collided.any(-1).nonzero().squeeze(-1)

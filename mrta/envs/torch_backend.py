@@ -16,8 +16,8 @@ from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, beam_kernel, cas
 
 FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
-times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; here everything stays in
-registers (measured in benchmarks/RESULTS.md)."""
+times, or built from more than 30 ops, to a ``[B, R, N]`` buffer; with these thresholds every
+intermediate of a beam stays in registers."""
 
 
 class TorchBackend:
@@ -57,8 +57,9 @@ class TorchBackend:
         v, omega, active, done = v[:, :R], omega[:, :R], world.robot_active[:, :R], world.robot_done[:, :R]
         movers = physics.MovingDiscs(*(t[:, :M] for t in world.moving_discs()))
         st = world.static_shapes()
-        statics = physics.StaticShapes(st.box_pos[:, :S], st.box_half[:, :S], st.box_yaw[:, :S], st.box_active[:, :S],
-                                       st.circ_pos[:, :C], st.circ_r[:, :C], st.circ_active[:, :C], st.arena_size)
+        statics = st._replace(box_pos=st.box_pos[:, :S], box_half=st.box_half[:, :S], box_yaw=st.box_yaw[:, :S],
+                              box_active=st.box_active[:, :S], circ_pos=st.circ_pos[:, :C], circ_r=st.circ_r[:, :C],
+                              circ_active=st.circ_active[:, :C])
         moving = acting[:, :R].clone()
         collided = torch.zeros_like(moving)
         waypoints = world.spec.moving_obstacles.motion == "waypoints"  # fixed for the run
@@ -66,7 +67,9 @@ class TorchBackend:
             # drawn for every slot, so a seed gives the same paths whatever the occupancy
             fresh = world.fresh_targets()[:, :M] if waypoints else movers.target
             pos, yaw, movers, hit = self._substep(
-                pos, yaw, v, omega, moving, active, done, world.spec.robots.radius, movers, fresh, statics, dt, waypoints,
+                pos, yaw, v=v, w=omega, moving=moving, robot_active=active, robot_done=done,
+                robot_radius=world.spec.robots.radius, movers=movers, fresh_target=fresh, statics=statics, dt=dt,
+                waypoints=waypoints,
             )
             collided |= hit
             moving &= ~hit

@@ -124,7 +124,7 @@ def assign_goals(td: TensorDictBase, rule: Literal["hungarian", "greedy"] = "hun
         return torch.where(free.any(-1) & driving, target, -1)
     target = torch.full((B, R), -1, dtype=torch.long)
     big = 1e6
-    for b in range(B):  # a few robots and goals per arena: scipy's solver is microseconds
+    for b in range(B):  # one small assignment per arena (a few robots and goals)
         r_idx = driving[b].nonzero().squeeze(-1)
         g_idx = free[b].any(0).nonzero().squeeze(-1)
         if r_idx.numel() == 0 or g_idx.numel() == 0:

@@ -17,7 +17,8 @@ class EpisodeLog:
     """One finished evaluation episode; ``R``: its robots, ``G``: its goals, ``T``: its steps."""
 
     success: bool
-    """Every goal claimed by a distinct robot, no episode-ending collision, before T_max."""
+    """The episode was won (``mrta.envs.rules.Ending.success``: the arena's goals claimed by
+    distinct robots before T_max, no collision ended it)."""
     collision: bool
     """Some robot collided."""
     timeout: bool

@@ -1,4 +1,5 @@
-"""Pictures of evaluation episodes and training runs (matplotlib, Agg backend; GIFs with Pillow)."""
+"""Pictures of evaluation episodes and training runs (matplotlib figures drawn without pyplot,
+so importing this leaves the process's matplotlib backend alone; GIFs with Pillow)."""
 
 from __future__ import annotations
 
@@ -6,16 +7,19 @@ import csv
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
+from PIL import Image
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
-from PIL import Image  # noqa: E402
+from mrta.envs.render import robot_colour
+from mrta.eval.metrics import EpisodeLog
 
-from mrta.envs.render import robot_colour  # noqa: E402
-from mrta.eval.metrics import EpisodeLog  # noqa: E402
+
+def _figure(width: float, height: float):
+    """A figure and its axes, rendered by savefig's Agg canvas (no pyplot state to close)."""
+    fig = Figure(figsize=(width, height))
+    return fig, fig.subplots()
 
 
 def _rgb(r: int) -> tuple[float, float, float]:
@@ -24,7 +28,7 @@ def _rgb(r: int) -> tuple[float, float, float]:
 
 def plot_trajectories(ep: EpisodeLog, layout: dict, path: Path, *, title: str = "") -> Path:
     """One episode: obstacles at its start, goals, each robot's path in its own colour."""
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = _figure(5, 5)
     side = float(layout["arena_size"])
     ax.add_patch(Polygon([(0, 0), (side, 0), (side, side), (0, side)], closed=True, fill=False, lw=2))
     for p, r, a in zip(layout["circ_pos"], layout["circ_r"], layout["circ_active"], strict=True):
@@ -55,7 +59,6 @@ def plot_trajectories(ep: EpisodeLog, layout: dict, path: Path, *, title: str = 
     ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -111,7 +114,6 @@ def plot_run(run: Path, out: Path) -> list[Path]:
         fig.tight_layout()
         written.append(out / name)
         fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
 
     def smoothed(name: str) -> tuple[np.ndarray, np.ndarray]:
         f, y = read_scalar(run, name)
@@ -120,20 +122,20 @@ def plot_run(run: Path, out: Path) -> list[Path]:
 
     robots = sorted((scalars / "train" / "episode_reward").glob("robot_*.csv"))
     if robots:
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = _figure(7, 4)
         for p in robots:
             r = int(p.stem.split("_")[1])
             ax.plot(*smoothed(f"train/episode_reward/{p.stem}"), color=_rgb(r), label=f"robot {r}")
         save(ax, fig, "episode_reward.png", "mean episode reward")
     if (scalars / "train" / "success_rate.csv").is_file():
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = _figure(7, 4)
         ax.plot(*read_scalar(run, "train/success_rate"), color="0.8", lw=0.8, label="per batch")
         ax.plot(*smoothed("train/success_rate"), color="C0", label="10-batch mean")
         ax.set_ylim(0, 1.02)
         save(ax, fig, "success_rate.png", "success rate (training episodes)")
     terms = sorted((scalars / "train" / "reward_terms").glob("*.csv"))
     if terms:
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = _figure(7, 4)
         for p in terms:
             ax.plot(*smoothed(f"train/reward_terms/{p.stem}"), label=p.stem)
         save(ax, fig, "reward_terms.png", "mean per acting agent-step")

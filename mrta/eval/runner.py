@@ -163,7 +163,7 @@ def run_episodes(
                         claimed[r] = g
                 logs.append(EpisodeLog(
                     success=bool(nxt["success"].view(-1)[i]),
-                    collision=bool(np.isfinite(b["collision"]).any()),
+                    collision=bool(nxt["episode_collision"].view(-1)[i]),
                     timeout=bool(nxt["truncated"].view(-1)[i]),
                     duration=float(t_now[i]),
                     control_period=dt,

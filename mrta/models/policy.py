@@ -127,9 +127,9 @@ def _mlp(sizes: list[int], act: type[nn.Module], last_act: bool = True) -> nn.Se
 
 class WindowMaxPool1d(nn.Module):
     """``nn.AdaptiveMaxPool1d(n_out)`` for a fixed input length, as explicit windows: the same
-    output and gradient, exportable to ONNX (which has no adaptive pooling), and 3-4x faster
-    than torch's adaptive kernel in the forward pass on this project's CPU; its backward (one
-    ``amax`` gradient per window) is 6x slower, hence ``LidarMaxPool``."""
+    output and gradient, exportable to ONNX (which has no adaptive pooling), and a faster
+    forward pass than torch's adaptive kernel on CPU; its backward (one ``amax`` gradient per
+    window) is slower than torch's, hence ``LidarMaxPool``."""
 
     def __init__(self, n_in: int, n_out: int) -> None:
         super().__init__()
@@ -143,8 +143,7 @@ class WindowMaxPool1d(nn.Module):
 class LidarMaxPool(nn.AdaptiveMaxPool1d):
     """Adaptive max pooling computed the faster way for the pass at hand: ``WindowMaxPool1d``
     when no gradient is needed (collection, evaluation: the same values), torch's kernel when
-    one is (its backward scatters the stored argmax indices). At 1024 agents per step the
-    native forward was a fifth of the policy's time in collection."""
+    one is (its backward scatters the stored argmax indices)."""
 
     def __init__(self, n_in: int, n_out: int) -> None:
         super().__init__(n_out)
@@ -407,8 +406,8 @@ Precision = Literal["float32", "bfloat16", "auto"]
 
 def bf16_is_fast(device: torch.device | str) -> bool:
     """Whether bfloat16 matrix products are much faster than float32 here: CUDA with bf16
-    support, or a CPU with AMX tiles (measured 10x on 256-wide products on this project's CPU;
-    without AMX, CPU bfloat16 is emulated and slower than float32)."""
+    support, or a CPU with AMX tiles (without AMX, CPU bfloat16 is emulated and slower than
+    float32; benchmarks/RESULTS.md has the measurements)."""
     device = torch.device(device)
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()

@@ -108,7 +108,7 @@ def minibatches(n: int, size: int, *, device: torch.device | str = "cpu") -> tup
 
     The number of acting agent-steps changes from batch to batch; a constant minibatch shape
     keeps the learner's memory flat (every new input shape makes oneDNN build new kernels and
-    buffers, which glibc then keeps: benchmarks/RESULTS.md, soak) and never leaves a tiny
+    buffers, which the allocator then keeps) and never leaves a tiny
     remainder (a single sample's normalised advantage is NaN). Over epochs each sample is
     used about equally often: every epoch draws a new permutation.
     """
@@ -517,15 +517,15 @@ class Trainer:
                 t_last = now
                 if self.scheduler is not None:
                     outcomes = self.advance_curriculum(data, outcomes, metrics)
-                for cb in self.callbacks:
-                    cb(self, data, metrics)
-                self.logger.log(metrics, self.counters.frames)
-                done = self.counters.frames >= cfg.collector.total_frames or self.stop_requested is not None
                 self.recent.extend(outcomes.success.float().tolist())
                 window_full = len(self.recent) == self.recent.maxlen
                 success = sum(self.recent) / len(self.recent) if window_full else None
                 if success is not None:
                     metrics["train/success_rate_window"] = success
+                for cb in self.callbacks:
+                    cb(self, data, metrics)
+                self.logger.log(metrics, self.counters.frames)
+                done = self.counters.frames >= cfg.collector.total_frames or self.stop_requested is not None
                 if cfg.eval.every_frames:  # best.pt on validation episodes
                     success = None
                     if (self.counters.frames >= self.counters.next_validation or done) and self.validating():
