@@ -426,11 +426,11 @@ class Trainer:
         self.curriculum_state = sch.state_dict()
         return current
 
-    @PER_HEAD_LOG_PROBS
     def validating(self) -> bool:
         """Whether validation runs now (``eval.final_stage_only``: not before the last stage)."""
         return not (self.cfg.eval.final_stage_only and self.scheduler is not None and not self.scheduler.final)
 
+    @PER_HEAD_LOG_PROBS
     def validate(self) -> dict[str, float]:
         """Deterministic episodes of the current policy on the validation seed, on the target
         task (``env.scenario`` with ``env.overrides``, new goals every episode), through the
