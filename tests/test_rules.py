@@ -1,62 +1,81 @@
-"""The episode rules as pure functions (mrta/envs/rules.py), on hand-made states."""
+"""The episode rules as pure functions of the arena state's groups (mrta/envs/rules.py), on
+hand-made states."""
 
 import torch
 
 from mrta.envs.rules import claim_goals, episode_end
+from mrta.envs.state import Episode, Goals, Robots
+
+T, F = True, False
+
+
+def robots(pos=None, active=None, done=None) -> Robots:
+    """Robots of ``[B, R]`` slots from the fields a rule reads; the others zero."""
+    ref = pos[..., 0] if pos is not None else active
+    B, R = ref.shape
+    pos = torch.zeros(B, R, 2) if pos is None else pos
+    active = torch.ones(B, R, dtype=torch.bool) if active is None else active
+    done = torch.zeros(B, R, dtype=torch.bool) if done is None else done
+    return Robots(pos=pos, yaw=torch.zeros(B, R), active=active, done=done, cmd=torch.zeros(B, R, 2),
+                  cause=torch.zeros(B, R, dtype=torch.long), batch_size=[B])
+
+
+def goals(owner, pos=None) -> Goals:
+    B, G = owner.shape
+    pos = torch.zeros(B, G, 2) if pos is None else pos
+    return Goals(pos=pos, active=torch.ones(B, G, dtype=torch.bool), owner=owner, batch_size=[B])
+
+
+def episode(B=1, time=1.0, t_max=120.0, end_episode=True) -> Episode:
+    full = lambda v: torch.as_tensor(v).expand(B).clone()  # noqa: E731
+    return Episode(time=full(time), since_layout=torch.zeros(B, dtype=torch.long), last_success=full(F),
+                   collision=full(F), has_layout=full(T), arena_size=full(5.0), t_max=full(t_max),
+                   end_episode=full(end_episode), tolerance=full(0.25), stage_id=torch.zeros(B, dtype=torch.long),
+                   batch_size=[B])
 
 
 def test_the_closer_robot_wins_a_goal_both_reach_and_ties_go_to_the_lower_slot():
-    robots = torch.tensor([[[0.0, 0.1], [0.0, -0.05], [0.0, 0.05], [3.0, 3.0]]])  # robot 1 closest to goal 0
-    goals = torch.tensor([[[0.0, 0.0], [3.0, 3.1]]])
-    c = claim_goals(robots, goals, torch.ones(1, 2, dtype=torch.bool), torch.full((1, 2), -1), torch.tensor([0.25]),
-                    torch.ones(1, 4, dtype=torch.bool))
+    r = robots(torch.tensor([[[0.0, 0.1], [0.0, -0.05], [0.0, 0.05], [3.0, 3.0]]]))  # robot 1 closest to goal 0
+    g = goals(torch.full((1, 2), -1), torch.tensor([[[0.0, 0.0], [3.0, 3.1]]]))
+    c = claim_goals(r, g, episode(), torch.ones(1, 4, dtype=torch.bool))
     assert c.owner.tolist() == [[1, 3]]
-    assert c.claimed.tolist() == [[False, True, False, True]]
-    assert c.occupied.tolist() == [[True, False, True, False]]  # within tolerance of a goal robot 1 now holds
-    tie = claim_goals(torch.tensor([[[0.1, 0.0], [-0.1, 0.0]]]), torch.zeros(1, 1, 2), torch.ones(1, 1, dtype=torch.bool),
-                      torch.full((1, 1), -1), torch.tensor([0.25]), torch.ones(1, 2, dtype=torch.bool))
+    assert c.claimed.tolist() == [[F, T, F, T]]
+    assert c.occupied.tolist() == [[T, F, T, F]]  # within tolerance of a goal robot 1 now holds
+    tie = claim_goals(robots(torch.tensor([[[0.1, 0.0], [-0.1, 0.0]]])), goals(torch.full((1, 1), -1)), episode(),
+                      torch.ones(1, 2, dtype=torch.bool))
     assert tie.owner.tolist() == [[0]]
 
 
 def test_a_held_goal_or_a_parked_robot_claims_nothing():
-    robots = torch.tensor([[[0.0, 0.0], [1.0, 0.0]]])
-    goals = torch.tensor([[[0.0, 0.0], [1.0, 0.0]]])
-    c = claim_goals(robots, goals, torch.ones(1, 2, dtype=torch.bool), torch.tensor([[1, -1]]), torch.tensor([0.25]),
-                    torch.tensor([[True, False]]))  # goal 0 held by robot 1; robot 1 not driving
-    assert c.owner.tolist() == [[1, -1]] and not c.claimed.any() and c.occupied.tolist() == [[True, False]]
+    r = robots(torch.tensor([[[0.0, 0.0], [1.0, 0.0]]]))
+    g = goals(torch.tensor([[1, -1]]), torch.tensor([[[0.0, 0.0], [1.0, 0.0]]]))  # goal 0 held by robot 1
+    c = claim_goals(r, g, episode(), torch.tensor([[T, F]]))  # robot 1 not driving
+    assert c.owner.tolist() == [[1, -1]] and not c.claimed.any() and c.occupied.tolist() == [[T, F]]
 
 
 def test_a_collision_ends_the_episode_or_only_the_robot_by_the_rule():
-    active, done = torch.ones(2, 2, dtype=torch.bool), torch.zeros(2, 2, dtype=torch.bool)
-    collided = torch.tensor([[True, False], [True, False]])
-    end = episode_end(active, done, torch.ones(2, 2, dtype=torch.bool), torch.full((2, 2), -1),
-                      torch.zeros(2, 2, dtype=torch.bool), collided, torch.tensor([True, False]),
-                      torch.tensor([1.0, 1.0]), torch.tensor([120.0, 120.0]))
-    assert end.terminated.tolist() == [True, False]  # end_episode / end_agent
-    assert end.robot_done.tolist() == [[False, False], [True, False]]
+    collided = torch.tensor([[T, F], [T, F]])
+    end = episode_end(robots(active=torch.ones(2, 2, dtype=torch.bool)), goals(torch.full((2, 2), -1)),
+                      episode(2, end_episode=[T, F]), torch.zeros(2, 2, dtype=torch.bool), collided)
+    assert end.terminated.tolist() == [T, F]  # end_episode / end_agent
+    assert end.robot_done.tolist() == [[F, F], [T, F]]
     assert not end.success.any() and not end.truncated.any()
 
 
 def test_success_when_every_claimable_goal_is_held_and_timeouts_truncate():
-    active = torch.tensor([[True, False]])  # one robot, two goals: one goal is enough
-    end = episode_end(active, torch.zeros(1, 2, dtype=torch.bool), torch.ones(1, 2, dtype=torch.bool),
-                      torch.tensor([[0, -1]]), torch.tensor([[True, False]]), torch.zeros(1, 2, dtype=torch.bool),
-                      torch.tensor([True]), torch.tensor([5.0]), torch.tensor([120.0]))
-    assert end.success.tolist() == [True] and end.terminated.tolist() == [True]
-    late = episode_end(active, torch.zeros(1, 2, dtype=torch.bool), torch.ones(1, 2, dtype=torch.bool),
-                       torch.full((1, 2), -1), torch.zeros(1, 2, dtype=torch.bool), torch.zeros(1, 2, dtype=torch.bool),
-                       torch.tensor([True]), torch.tensor([120.0]), torch.tensor([120.0]))
-    assert late.truncated.tolist() == [True] and late.terminated.tolist() == [False]
+    r = robots(active=torch.tensor([[T, F]]))  # one robot, two goals: one goal is enough
+    none = torch.zeros(1, 2, dtype=torch.bool)
+    end = episode_end(r, goals(torch.tensor([[0, -1]])), episode(time=5.0), torch.tensor([[T, F]]), none)
+    assert end.success.tolist() == [T] and end.terminated.tolist() == [T]
+    late = episode_end(r, goals(torch.full((1, 2), -1)), episode(time=120.0), none, none)
+    assert late.truncated.tolist() == [T] and late.terminated.tolist() == [F]
 
 
 def test_a_collision_in_the_step_of_the_last_claim_is_no_success():
-    active = torch.ones(1, 3, dtype=torch.bool)  # three robots, two goals: two claims fill them
-    owner = torch.tensor([[0, 1]])
-    collided = torch.tensor([[False, False, True]])  # the robot left over crashes meanwhile
-    args = (torch.ones(1, 2, dtype=torch.bool), owner, torch.tensor([[False, True, False]]), collided)
-    end = episode_end(active, torch.zeros(1, 3, dtype=torch.bool), *args, torch.tensor([True]), torch.tensor([9.0]),
-                      torch.tensor([120.0]))
-    assert end.success.tolist() == [False] and end.terminated.tolist() == [True]
-    agent = episode_end(active, torch.zeros(1, 3, dtype=torch.bool), *args, torch.tensor([False]), torch.tensor([9.0]),
-                        torch.tensor([120.0]))
-    assert agent.success.tolist() == [True]  # under end_agent the collision ends only that robot
+    r = robots(active=torch.ones(1, 3, dtype=torch.bool))  # three robots, two goals: two claims fill them
+    g = goals(torch.tensor([[0, 1]]))
+    claimed, collided = torch.tensor([[F, T, F]]), torch.tensor([[F, F, T]])  # the robot left over crashes meanwhile
+    end = episode_end(r, g, episode(time=9.0), claimed, collided)
+    assert end.success.tolist() == [F] and end.terminated.tolist() == [T]
+    agent = episode_end(r, g, episode(time=9.0, end_episode=False), claimed, collided)
+    assert agent.success.tolist() == [T]  # under end_agent the collision ends only that robot

@@ -1,6 +1,7 @@
 """The episode rules as functions of state and events: who claims which goal, and when an
-episode ends. Pure tensor functions (``[B, R]`` robots, ``[B, G]`` goals); ``World.step``
-applies them after its backend has moved everything."""
+episode ends. Pure functions of the arena state's groups (``mrta.envs.state``: ``[B, R]``
+robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's events; ``World.step`` applies
+them after its backend has moved everything."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from typing import NamedTuple
 
 import torch
 from torch import Tensor
+
+from mrta.envs.state import Episode, Goals, Robots
 
 
 class Claims(NamedTuple):
@@ -19,14 +22,14 @@ class Claims(NamedTuple):
     """``[B, R]`` robots within tolerance of a goal another robot holds (and claiming none)."""
 
 
-def claim_goals(robot_pos: Tensor, goal_pos: Tensor, goal_active: Tensor, goal_owner: Tensor, tolerance: Tensor,
-                moving: Tensor) -> Claims:
-    """Each driving robot (``moving``) claims the nearest unclaimed active goal within
-    ``tolerance`` (``[B]``); when two robots reach the same goal in the same step the closer one
-    (then the lower index) wins."""
-    R, G = robot_pos.shape[1], goal_pos.shape[1]
-    dist = (robot_pos.unsqueeze(2) - goal_pos.unsqueeze(1)).norm(dim=-1)  # [B, R, G]
-    within = (dist <= tolerance.view(-1, 1, 1)) & goal_active.unsqueeze(1) & moving.unsqueeze(-1)
+def claim_goals(robots: Robots, goals: Goals, episode: Episode, moving: Tensor) -> Claims:
+    """Each driving robot (``moving``, ``[B, R]``) claims the nearest unclaimed active goal within
+    the episode's ``tolerance``; when two robots reach the same goal in the same step the closer
+    one (then the lower index) wins."""
+    robot_pos, goal_owner = robots.pos, goals.owner
+    R, G = robot_pos.shape[1], goals.pos.shape[1]
+    dist = (robot_pos.unsqueeze(2) - goals.pos.unsqueeze(1)).norm(dim=-1)  # [B, R, G]
+    within = (dist <= episode.tolerance.view(-1, 1, 1)) & goals.active.unsqueeze(1) & moving.unsqueeze(-1)
     free = within & (goal_owner < 0).unsqueeze(1)
     choice = torch.where(free, dist, torch.inf).argmin(dim=-1)  # [B, R]
     wants = free.any(-1)
@@ -51,16 +54,17 @@ class Ending(NamedTuple):
     """``[B]`` the time limit was reached first."""
 
 
-def episode_end(robot_active: Tensor, robot_done: Tensor, goal_active: Tensor, goal_owner: Tensor, claimed: Tensor,
-                collided: Tensor, end_episode: Tensor, time: Tensor, t_max: Tensor) -> Ending:
-    """Who stops and which episodes end after a step. ``end_episode`` ``[B]``: a collision ends
-    the whole episode (the paper), else only the robot that collided."""
-    end_agent = ~end_episode.unsqueeze(-1)
-    done = robot_done | claimed | (collided & end_agent)
-    n_claimable = torch.minimum(robot_active.sum(-1), goal_active.sum(-1))
+def episode_end(robots: Robots, goals: Goals, episode: Episode, claimed: Tensor, collided: Tensor) -> Ending:
+    """Who stops and which episodes end after a step whose ``claimed`` and ``collided`` robots
+    (``[B, R]``) are given, with ``goals.owner`` and ``episode.time`` already updated by it.
+    ``episode.end_episode``: a collision ends the whole episode (the paper), else only the robot
+    that collided."""
+    end_agent = ~episode.end_episode.unsqueeze(-1)
+    done = robots.done | claimed | (collided & end_agent)
+    n_claimable = torch.minimum(robots.active.sum(-1), goals.active.sum(-1))
     crash_end = (collided & ~end_agent).any(-1)
-    success = ((goal_owner >= 0).sum(-1) >= n_claimable) & ~crash_end
-    all_stopped = ~(robot_active & ~done).any(-1)
+    success = ((goals.owner >= 0).sum(-1) >= n_claimable) & ~crash_end
+    all_stopped = ~(robots.active & ~done).any(-1)
     terminated = success | crash_end | all_stopped
-    truncated = (time >= t_max - 1e-6) & ~terminated
+    truncated = (episode.time >= episode.t_max - 1e-6) & ~terminated
     return Ending(done, success, terminated, truncated)

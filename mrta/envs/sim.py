@@ -149,10 +149,10 @@ class World:
         self.robot_cmd = torch.stack((v * moving, w * moving), -1)
         self.time = self.time + spec.episode.control_period
 
-        claims = rules.claim_goals(self.robot_pos, self.goal_pos, self.goal_active, self.goal_owner, self.tolerance, moving)
+        state = self.state
+        claims = rules.claim_goals(state.robots, state.goals, state.episode, moving)
         self.goal_owner, claimed = claims.owner, claims.claimed
-        end = rules.episode_end(self.robot_active, self.robot_done, self.goal_active, self.goal_owner, claimed, collided,
-                                self.end_episode, self.time, self.t_max)
+        end = rules.episode_end(state.robots, state.goals, state.episode, claimed, collided)
         self.robot_done, success = end.robot_done, end.success
         self.last_success = success
         self.episode_collision = self.episode_collision | collided.any(-1)
