@@ -36,7 +36,7 @@ def test_smoke_preset_runs_from_the_command_line(tmp_path):
     assert (run / "checkpoints" / "last.pt").is_file()
     csv = list(run.rglob("*.csv"))
     names = {p.stem for p in csv}
-    assert {"train/loss_objective", "train/success_rate", "train/fps", "train/lr", "train/collision/moving_obstacle"} <= {
+    assert {"train/loss_objective", "train/success_rate", "train/fps", "train/lr", "train/collision_rate/moving_obstacle"} <= {
         str(p.relative_to(run / "logs" / "scalars").with_suffix("")) for p in csv
     }, names
     state = load(run / "checkpoints" / "last.pt")

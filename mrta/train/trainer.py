@@ -80,9 +80,11 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
         out["episodes"] = n
         for name in ("success_rate", "collision_rate", "timeout_rate"):
             out[name] = float(outcomes.measure(name).mean())
+        # per cause, a rate of episodes like collision_rate (some robot's first hit was it), not
+        # the evaluation report's count of robots (collisions_by_cause)
         cause = nxt["agents", "episode_collision_cause"].squeeze(-1)[done]  # [n, R] what each robot first hit
         for code, name in enumerate(CONTACT_CAUSES[1:], start=1):
-            out[f"collision/{name}"] = float((cause == code).any(-1).float().mean())
+            out[f"collision_rate/{name}"] = float((cause == code).any(-1).float().mean())
         ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
         used = active_slot[done]
         out["episode_reward"] = float(ep_reward[used].mean()) if used.any() else 0.0
