@@ -49,6 +49,10 @@ def test_every_yaml_key_has_a_comment():
         ({"spawn": {"min_robot_goal_distance": 8.0}}, r"spawn.min_robot_goal_distance"),
         ({"episode": {"collision_rule": True}}, r"episode.collision_rule must be one of"),
         ({"wheels": 3}, r"unknown key 'wheels'"),
+        ({"moving_obstacles": {"speed": [0.3, 0.1]}}, r"moving_obstacles.speed must have low <= high"),
+        ({"moving_obstacles": {"speed": [-0.1, 0.2]}}, r"moving_obstacles.speed must be >= 0"),
+        ({"moving_obstacles": {"speed": "fast"}}, r"moving_obstacles.speed must be a number"),
+        ({"moving_obstacles": {"speed": [0.1, 0.2, 0.3]}}, r"moving_obstacles.speed must be a \[low, high\] pair"),
     ],
 )
 def test_bad_scenarios_name_the_field(overrides, match):

@@ -79,3 +79,19 @@ def test_many_partial_resets_of_the_full_scene_stay_valid():
 
         env.reset(TensorDict({"_reset": mask}, batch_size=[32]))
         check_layout(env)
+
+
+def test_moving_obstacle_speeds_are_drawn_from_a_range_every_episode():
+    env = make_env("full", num_envs=64, moving_obstacles={"speed": [0.1, 0.3]})
+    env.set_seed(0)
+    env.reset()
+    w = env.world
+    speed = w.mov_vel.norm(dim=-1)[w.mov_active]
+    assert ((speed >= 0.1 - 1e-6) & (speed <= 0.3 + 1e-6)).all() and speed.std() > 0.03
+    env.reset()
+    assert not torch.allclose(w.mov_vel.norm(dim=-1)[w.mov_active], speed)  # drawn again
+    assert env.spec.substeps == make_env("full", moving_obstacles={"speed": 0.3}).spec.substeps  # sized for the fastest
+    one = make_env("full", num_envs=8)
+    one.set_seed(0)
+    one.reset()
+    assert torch.allclose(one.world.mov_vel.norm(dim=-1)[one.world.mov_active], torch.tensor(0.2))

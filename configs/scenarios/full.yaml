@@ -24,7 +24,7 @@ static_obstacles:
 moving_obstacles:
   count: 2                      # moving cylinders (paper: 2)
   radius: 0.2                   # their radius (m)
-  speed: 0.2                    # their speed (m/s)
+  speed: 0.2                    # their speed (m/s), or [low, high]: each drawn from it every episode
   motion: bounce                # bounce (reflect off walls and obstacles) | waypoints
 spawn:
   obstacle_gap: 0.45            # free gap between obstacles and to walls (m); > robot diameter keeps passages

@@ -77,7 +77,7 @@ class ScenarioSpec:
         if self.episode.substeps is not None:
             return self.episode.substeps
         dt = self.episode.control_period
-        rel = (2 * self.robots.max_linear_speed + 2 * self.moving_obstacles.speed) * dt
+        rel = (2 * self.robots.max_linear_speed + 2 * self.moving_obstacles.speed_range[1]) * dt
         thinnest = 2 * self.robots.radius + 2 * min(
             self.static_obstacles.box_half_size[0], self.static_obstacles.circle_radius[0]
         )
@@ -154,7 +154,7 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(rev is None or 0 <= rev <= s.robots.max_linear_speed, "robots.max_reverse_speed",
          f"must be null or in [0, robots.max_linear_speed={s.robots.max_linear_speed}], got {rev}")
     non_negative = {
-        "moving_obstacles.speed": s.moving_obstacles.speed,
+        "moving_obstacles.speed": s.moving_obstacles.speed_range[0],
         "lidar.range_min": s.lidar.range_min,
         "lidar.noise_std": s.lidar.noise_std,
         "spawn.obstacle_gap": s.spawn.obstacle_gap,

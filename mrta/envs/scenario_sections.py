@@ -70,12 +70,18 @@ class MovingObstacles:
     """Number of moving cylinders."""
     radius: float = 0.2
     """Their radius (m)."""
-    speed: float = 0.2
-    """Their speed (m/s)."""
+    speed: float | tuple[float, float] = 0.2
+    """Their speed (m/s), or a ``[low, high]`` range each obstacle's speed is drawn from
+    (uniformly, at every layout of the movers: every episode)."""
     motion: Literal["bounce", "waypoints"] = "bounce"
     """``bounce``: straight lines reflected by walls and obstacles; ``waypoints``: random targets."""
     slots: int | None = None
     """Moving-obstacle slots; default: ``count``."""
+
+    @property
+    def speed_range(self) -> tuple[float, float]:
+        """``(low, high)`` of the speeds drawn; ``(speed, speed)`` for one speed."""
+        return self.speed if isinstance(self.speed, tuple) else (self.speed, self.speed)
 
 
 @dataclass(frozen=True)

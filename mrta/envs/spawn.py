@@ -182,8 +182,10 @@ class Spawner:
         )
         ok &= self._note(found, "the moving obstacles")
         heading = self._rand(n, w.M) * 2 * math.pi
+        lo, hi = mo.speed_range
+        speed = lo + (hi - lo) * self._rand(n, w.M) if hi > lo else torch.full((n, w.M), lo, device=dev)
         w.mov_pos[idx] = mpos
-        w.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * mo.speed * mact.unsqueeze(-1)
+        w.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * (speed * mact).unsqueeze(-1)
         w.mov_r[idx], w.mov_active[idx] = mo.radius, mact
         w.mov_target[idx] = self._uniform(n, w.M, torch.full((n,), 0.5, device=dev), w.arena_size[idx] - 0.5)
 
