@@ -39,11 +39,12 @@ train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
 # The shipped policy from scratch (pretrained/README.md): the curriculum for two hours of wall clock
-# (SIGTERM then writes last.pt), validation every 2 M frames on the validation seed choosing best.pt.
+# (SIGTERM then writes last.pt), validation every 6 M frames on the validation seed choosing best.pt
+# (the shipped policy is that run's best.pt).
 reproduce: $(STAMP)
 	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=reproduce curriculum=default \
 		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
-		checkpoint.keep_last=40 eval.every_frames=2000000; test $$? -eq 0 -o $$? -eq 124
+		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -15,7 +15,7 @@ env:
       lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
     reward:
       terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
-        progress: {weight: 1.0}                  # 10 x metres gained towards the nearest goal
+        assigned_progress: {weight: 1.0}         # 10 x metres gained towards the goal the team's matching assigns
         obstacle: {weight: 0.2, clip_max: 0.0}   # eq. 6 as a pure penalty (below 0.49 m)
         time: {weight: 0.1}                      # -0.1 t / T_max: hurry
   num_envs: 512               # arenas per environment (32 steps each per batch)
