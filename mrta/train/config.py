@@ -29,11 +29,13 @@ class EnvConfig:
     overrides: dict[str, Any] = field(default_factory=lambda: {
         "robots": {"max_reverse_speed": 0.0},
         "observation": {"lidar_bins": 90},
-        "reward": {"terms": {"progress": {"weight": 1.0}, "obstacle": {"weight": 0.2, "clip_max": 0.0}, "time": {"weight": 0.1}}},
+        "reward": {"terms": {"assigned_progress": {"weight": 1.0}, "obstacle": {"weight": 0.2, "clip_max": 0.0},
+                             "time": {"weight": 0.1}}},
     })
     """Scenario overrides, e.g. {robots: {count: 1}} or env.overrides.robots.count=1. By default
     the linear action bins drive forward only (0 to 0.26 m/s; docs/paper-deviations.md), the lidar is min-pooled to 90 bins (a smaller encoder input: faster to train than 360) and the motion reward is
-    potential-based progress plus obstacle and time penalties: the paper's eq. 4-6 pay a
+    potential-based progress (towards the goal the team's minimum-distance matching assigns,
+    ``assigned_progress``) plus obstacle and time penalties: the paper's eq. 4-6 pay a
     positive reward every step, so hovering near a goal beats reaching it (the paper preset
     keeps them)."""
     num_envs: int = 512
