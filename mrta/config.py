@@ -128,12 +128,9 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
         if value is None and type(None) in args:
             return None
         inner = [a for a in args if a is not type(None)]
-        pair = next((a for a in inner if typing.get_origin(a) is tuple), None)
-        if len(inner) > 1 and pair is not None:  # a number or a [low, high] pair
-            if isinstance(value, list | tuple):
-                return coerce(value, pair, key)
-            (inner,) = [a for a in inner if a is not pair]
-            return coerce(value, inner, key)
+        if len(inner) == 2 and any(typing.get_origin(a) is tuple for a in inner):  # a number or a [low, high] pair
+            pair, scalar = sorted(inner, key=lambda a: typing.get_origin(a) is not tuple)
+            return coerce(value, pair if isinstance(value, list | tuple) else scalar, key)
         (inner,) = inner
         return coerce(value, inner, key)
     if origin is Literal:

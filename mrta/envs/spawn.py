@@ -183,6 +183,7 @@ class Spawner:
         ok &= self._note(found, "the moving obstacles")
         heading = self._rand(n, w.M) * 2 * math.pi
         lo, hi = mo.speed_range
+        # a single speed draws no random numbers: the seed's stream, and every later draw, stay as they are
         speed = lo + (hi - lo) * self._rand(n, w.M) if hi > lo else torch.full((n, w.M), lo, device=dev)
         w.mov_pos[idx] = mpos
         w.mov_vel[idx] = torch.stack((heading.cos(), heading.sin()), -1) * (speed * mact).unsqueeze(-1)
