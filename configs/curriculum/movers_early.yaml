@@ -1,6 +1,7 @@
 # The default ladder with the moving obstacles from the third stage on instead of only in the
 # last one: a single robot first meets them alone, and every multi-robot stage keeps at least
-# one, so evasion is learnt while the team is small. Stages that contain movers also carry a
+# one, so evasion is learnt while the team is small; the paper's dense clutter comes with one
+# mover before the full task's two. Stages that contain movers also carry a
 # frame cap, since a strike the robot cannot escape keeps the success rate below any threshold.
 # Schema: mrta/curriculum/stages.py; slots as in default.yaml (the `full` scenario's).
 name: movers_early                          # shown in logs
@@ -78,6 +79,20 @@ stages:
       static_obstacles: {circles: 3, boxes: 3}    # the same clutter as before
       moving_obstacles: {count: 2}          # both moving cylinders
       episode: {t_max: 90.0}                # episode limit (s)
+    completion_criteria:
+      measure: success_rate                 # every goal claimed, no collision
+      threshold: 0.6                        # promote at 60% success
+      window: 200                           # over the stage's last 200 episodes
+      min_episodes: 200                     # and not before 200 episodes of it
+    max_frames: 3000000                     # or after 3 M environment steps of the stage
+    replay: 0.1                             # 10% of episodes from the earlier stages
+  - name: four_robots_cluttered             # the paper's static clutter, one moving cylinder
+    scenario:
+      robots: {count: 4}                    # four active robots
+      goals: {count: 4, resample: every_episode}  # four goals
+      static_obstacles: {circles: 6, boxes: 6}    # the paper's static obstacles
+      moving_obstacles: {count: 1}          # one moving cylinder
+      episode: {t_max: 120.0}               # the paper's limit (s)
     completion_criteria:
       measure: success_rate                 # every goal claimed, no collision
       threshold: 0.6                        # promote at 60% success
