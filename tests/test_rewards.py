@@ -11,6 +11,7 @@ from mrta.envs.rewards import (
     assigned_progress_term,
     distance_term,
     heading_term,
+    mover_gap_term,
     obstacle_term,
     others_term,
     progress_term,
@@ -34,6 +35,7 @@ def inputs(**kw):
         control_period=0.1,
         claimable=torch.tensor([[True, True]]),
         driving=torch.tensor([[True, True]]),
+        mover_gap=torch.tensor([[0.25, torch.inf]]),
     )
     base.update(kw)
     return RewardInputs(**base)
@@ -70,6 +72,27 @@ def test_eq8_time_both_readings():
 
 def test_progress():
     assert progress_term(inputs())[0, 0].item() == pytest.approx(1.0)
+
+
+def test_mover_gap_term():
+    assert mover_gap_term(inputs())[0].tolist() == pytest.approx([-0.75, 0.0])
+    assert mover_gap_term(inputs(), margin=0.5)[0].tolist() == pytest.approx([-0.5, 0.0])
+    touching = inputs(mover_gap=torch.tensor([[-0.01, 2.0]]))
+    assert mover_gap_term(touching)[0].tolist() == [-1.0, 0.0]
+    with pytest.raises(ScenarioError, match="margin"):
+        mover_gap_term(inputs(), margin=0.0)
+
+
+def test_mover_gap_is_measured_surface_to_surface():
+    env = empty_env(reward={"terms": {"mover_gap": {"weight": 1.0, "margin": 1.0}}})
+    gap = lambda td: td["agents", "reward_terms", "mover_gap"][0, 0, 0].item()  # noqa: E731
+    # centres 0.8 m apart, radii 0.2 + 0.2: a 0.4 m gap -> -0.6
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(4.0, 1.0)], moving=(1.0, 1.8, 0.2, 0.0, 0.0))
+    assert gap(step(env)) == pytest.approx(-0.6, abs=1e-5)
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(4.0, 1.0)], moving=(1.0, 3.0, 0.2, 0.0, 0.0))
+    assert gap(step(env)) == 0.0  # 1.6 m clear
+    place(env, robots=[(1.0, 1.0, 0.0)], goals=[(4.0, 1.0)])  # no mover
+    assert gap(step(env)) == 0.0
 
 
 def test_parts_sum_to_reward_and_weights_apply():

@@ -199,7 +199,7 @@ class MultiRobotEnv(EnvBase):
             target=masked.argmin(-1), has_target=claimable.any(-1, keepdim=True).expand(-1, self.R),
             lidar_min=lidar.amin(-1), robot_active=w.robot_active, time=w.time, t_max=w.t_max,
             control_period=self.spec.episode.control_period, claimable=claimable,
-            driving=w.robot_active & ~w.robot_done,
+            driving=w.robot_active & ~w.robot_done, mover_gap=self._mover_gap(),
         )
         reward, parts = self.rewards(inputs, ev.acting, ev.collided, ev.claimed, ev.occupied)
 
@@ -220,6 +220,14 @@ class MultiRobotEnv(EnvBase):
         })
         out["agents", "reward_terms"] = {k: v.unsqueeze(-1) for k, v in parts.items()}
         return out
+
+    def _mover_gap(self) -> torch.Tensor:
+        """``[B, R]`` surface-to-surface distance from each robot to its nearest active mover."""
+        w = self.world
+        gap = (w.robot_pos.unsqueeze(2) - w.mov_pos.unsqueeze(1)).norm(dim=-1) - w.mov_r.unsqueeze(1) - self.spec.robots.radius
+        if gap.shape[2] == 0:  # no mover slots
+            return gap.new_full(gap.shape[:2], torch.inf)
+        return torch.where(w.mov_active.unsqueeze(1), gap, torch.inf).amin(-1)
 
     def _observation(self) -> TensorDict:
         """Observation entries of every arena, from the observer's buffers and the world."""

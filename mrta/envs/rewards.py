@@ -56,6 +56,9 @@ class RewardInputs:
     """``[B, G]`` active goals nobody holds (after this step's claims)."""
     driving: Tensor
     """``[B, R]`` robots still driving after this step (active, not parked on a goal)."""
+    mover_gap: Tensor
+    """``[B, R]`` free distance from each robot to the nearest active moving obstacle (surface to
+    surface, m; ``inf`` without one). World state the lidar does not give: for rewards only."""
 
     def at_target(self, x: Tensor) -> Tensor:
         """``x[b, r, target[b, r]]`` for a ``[B, R, G]`` tensor."""
@@ -111,6 +114,17 @@ def others_term(x: RewardInputs, *, scale: float = 0.5, floor: float = -10.0) ->
     ratio = nd.gather(1, j).squeeze(1) / nd0.gather(1, j).squeeze(1).clamp_min(1e-6)
     r = (scale * torch.log10(ratio.clamp_min(1e-12))).clamp_min(floor)
     return torch.where(valid.any(1) & x.has_target, r, 0.0)
+
+
+@register_reward_term("mover_gap")
+def mover_gap_term(x: RewardInputs, *, margin: float = 1.0) -> Tensor:
+    """Not in the paper: ``-(1 - gap / margin)`` while the free gap to the nearest moving obstacle
+    is under ``margin`` m (-1 at contact), 0 beyond. A moving obstacle hits a robot that does not
+    get out of its way, and a robot that only drives forward needs about a metre of warning to
+    turn away; the lidar term (eq. 6) starts at 0.49 m, for any obstacle."""
+    if not margin > 0:
+        raise ScenarioError(f"reward.terms.mover_gap.margin must be > 0 (m), got {margin!r}")
+    return -(1.0 - x.mover_gap / margin).clamp(0.0, 1.0)
 
 
 @register_reward_term("time")
