@@ -25,6 +25,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from mrta.envs.actions import commands
+from mrta.envs.geometry import circle_sdf
 from mrta.envs.observation import Observer
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
@@ -224,7 +225,7 @@ class MultiRobotEnv(EnvBase):
     def _mover_gap(self) -> torch.Tensor:
         """``[B, R]`` surface-to-surface distance from each robot to its nearest active mover."""
         w = self.world
-        gap = (w.robot_pos.unsqueeze(2) - w.mov_pos.unsqueeze(1)).norm(dim=-1) - w.mov_r.unsqueeze(1) - self.spec.robots.radius
+        gap = circle_sdf(w.robot_pos, w.mov_pos, w.mov_r)[0] - self.spec.robots.radius
         if gap.shape[2] == 0:  # no mover slots
             return gap.new_full(gap.shape[:2], torch.inf)
         return torch.where(w.mov_active.unsqueeze(1), gap, torch.inf).amin(-1)
