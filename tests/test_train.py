@@ -78,6 +78,30 @@ def test_bfloat16_precision_trains_with_float32_weights(tmp_path):
     assert state["config"]["model"]["precision"] == "bfloat16"
 
 
+def test_validation_judges_the_float32_policy_eval_py_runs(tmp_path, monkeypatch):
+    """A bfloat16 run validates (and picks best.pt with) the float32 policy that scripts/eval.py
+    and the exported actor run, not its bfloat16 acting copy."""
+    import mrta.eval.runner as runner
+    from mrta.train.evaluate import load_policy
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    cfg = load_train_config(smoke(tmp_path, "exp_name=val32", "model.precision=bfloat16", "eval.episodes=2", "eval.num_envs=2"))
+    run_dir, _ = prepare_run_dir(cfg)
+    trainer = Trainer(cfg, run_dir)
+    judged = []
+    real = runner.run_episodes
+    monkeypatch.setattr(runner, "run_episodes", lambda env, policy, **kw: judged.append(policy) or real(env, policy, **kw))
+    trainer.validate()
+    trainer.ckpt.save(trainer.state(), 0, periodic=False, best=False)
+    eval_py, _, _ = load_policy(run_dir / "checkpoints" / "last.pt")
+    obs = trainer._validation_env.reset()
+    out = {name: p(obs.clone()) for name, p in (("judged", judged[0]), ("eval.py", eval_py), ("acting", trainer.policy))}
+    logits = {name: torch.cat([v.flatten() for k, v in o.items(True, True) if "logits" in str(k)]) for name, o in out.items()}
+    assert torch.equal(logits["judged"], logits["eval.py"])
+    assert not torch.equal(logits["judged"], logits["acting"])  # the acting policy computes in bfloat16
+    assert encoder_of(trainer.model).autocast_dtype == torch.bfloat16
+
+
 def test_the_success_window_best_pt_is_judged_on_is_logged(tmp_path, monkeypatch):
     from mrta.train.trainer import Trainer, prepare_run_dir
 

@@ -139,8 +139,9 @@ VALIDATION_SEED = 1001
 @dataclass(frozen=True)
 class ValidationConfig:
     every_frames: int = 0
-    """Run deterministic validation episodes every this many environment steps (0: never); when
-    on, best.pt is the checkpoint with the best validation success, not the best training window."""
+    """Run deterministic validation episodes every this many environment steps (0: never), with the
+    float32 policy scripts/eval.py runs; when on, best.pt is the checkpoint with the best
+    validation success, not the best training window."""
     episodes: int = 200
     """Validation episodes per evaluation (the same episodes every time: a fixed seed)."""
     seed: int = VALIDATION_SEED

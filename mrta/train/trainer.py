@@ -434,9 +434,9 @@ class Trainer:
 
     @PER_HEAD_LOG_PROBS
     def validate(self) -> dict[str, float]:
-        """Deterministic episodes of the current policy on the validation seed, on the target
-        task (``env.scenario`` with ``env.overrides``, new goals every episode), through the
-        evaluation harness; ``eval/*`` metrics."""
+        """Deterministic episodes of the current policy, in float32, on the validation seed, on the
+        target task (``env.scenario`` with ``env.overrides``, new goals every episode), through
+        the evaluation harness; ``eval/*`` metrics."""
         from mrta.eval.metrics import summarize
         from mrta.eval.runner import run_episodes
 
@@ -445,12 +445,11 @@ class Trainer:
             over = merge(self.env_overrides, {"goals": {"resample": "every_episode"}})
             over = merge(over, {"sim": {"compile": self.cfg.env.compile}})
             self._validation_env = make_env(self.cfg.env.scenario, num_envs=v.num_envs, device=self.cfg.device, **over)
-        self.model.eval()
-        try:  # a copy: a recurrent core's acting state stays the collector's
-            policy = copy.deepcopy(self.policy)
-            result = run_episodes(self._validation_env, policy, episodes=v.episodes, seed=v.seed)
-        finally:
-            self.model.train()
+        # a float32 copy: the policy judged is the one scripts/eval.py and the exported actor run
+        # (bfloat16 rounding moves near-tied bins), and a recurrent core's acting state stays the collector's
+        model = copy.deepcopy(self.model).eval()
+        set_precision(model, "float32", self.device)
+        result = run_episodes(self._validation_env, model.get_policy_operator(), episodes=v.episodes, seed=v.seed)
         s = summarize(result.episodes, seed=v.seed)
         keys = ("success_rate", "collision_rate", "timeout_rate", "goal_rate", "makespan_mean", "linear_velocity_mean",
                 "reverse_fraction", "duplicate_goal_events")
