@@ -3,7 +3,9 @@
 Modes, each at several batch sizes B:
   raw        World.step + lidar only (no observation, reward or TensorDict)
   step       env.step_and_maybe_reset in a loop (what a collector does)
-  rollout    env.rollout(T) with random actions (stacks every step's TensorDict)
+  rollout    env.rollout(T) with random actions (stacks every step's TensorDict into new memory)
+  reused     the same rollout written into one TensorDict kept between calls (``out=``), as a
+             collector writes its preallocated batch: what stacking costs beyond the copy
   collector  torchrl MultiSyncCollector, 2 worker processes, random policy
 
 Each (mode, B, scenario) runs in a fresh subprocess so its peak RSS is its own; the number
@@ -78,6 +80,12 @@ def run_one(
         def fn():
             env.rollout(steps, break_when_any_done=False)
 
+    elif mode == "reused":
+        out = env.rollout(steps, break_when_any_done=False)
+
+        def fn():
+            env.rollout(steps, break_when_any_done=False, out=out)
+
     elif mode == "collector":
         from torchrl.collectors import MultiSyncCollector
 
@@ -124,7 +132,7 @@ def _result(mode, num_envs, scenario, robots, env_steps, compile_, threads):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--modes", nargs="+", default=["raw", "step", "rollout", "collector"])
+    p.add_argument("--modes", nargs="+", default=["raw", "step", "rollout", "reused", "collector"])
     p.add_argument("--sizes", nargs="+", type=int, default=[1, 32, 256, 1024])
     p.add_argument("--scenario", default="full")
     p.add_argument("--steps", type=int, default=50, help="steps per timed run (rollout length)")

@@ -1,0 +1,20 @@
+"""The benchmark scripts run as their docstrings say (tiny sizes: a smoke run, not a timing)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_bench_env_reports_every_mode():
+    modes = ["raw", "step", "rollout", "reused"]
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_env.py"), "--modes", *modes, "--sizes", "2", "--steps", "3",
+         "--repeats", "1", "--threads", "1", "--no-compile"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    rows = [line.split("|")[1:-1] for line in out.stdout.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == modes, out.stdout
+    assert all(float(r[2].replace(",", "")) > 0 for r in rows), out.stdout
