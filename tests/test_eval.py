@@ -328,6 +328,26 @@ def test_timeout_kinds_collision_breakdown_and_driving_direction():
     assert out["robot"] == out["wall"] == {"driving_into": 0, "struck": 0}
 
 
+def test_mover_strikes_are_counted_by_where_the_mover_was_seen_from_the_robot():
+    from mrta.eval.metrics import mover_strike_bearings
+
+    T = 10  # the collision at step 5 (0.5 s); the robot at (1, 1) heading +y
+    pos = np.ones((T + 1, 1, 2))
+    base = dict(success=False, collision=True, timeout=False, duration=1.0, control_period=0.1, positions=pos,
+                commands=np.zeros((T, 1, 2)), acting=np.ones((T, 1), dtype=bool), goals=np.array([[4.0, 4.0]]),
+                claimed_goal=np.array([-1]), arrival_time=np.array([np.nan]), collision_time=np.array([0.5]),
+                collision_struck=np.array([True]), headings=np.full((T + 1, 1), np.pi / 2))
+
+    def struck_from(dx, dy, cause=2):
+        movers = np.full((T + 1, 2, 2), 4.0)  # the second mover far away
+        movers[5, 0] = (1 + dx, 1 + dy)
+        return EpisodeLog(collision_cause=np.array([cause]), mover_positions=movers, **base)
+
+    eps = [struck_from(0.1, 0.39), struck_from(-0.4, 0.05), struck_from(0.4, -0.1), struck_from(0.1, -0.4),
+           struck_from(0.0, 0.4, cause=3), EpisodeLog(collision_cause=np.array([2]), **base)]
+    assert mover_strike_bearings(eps) == {"front": 1, "side": 2, "back": 1}
+
+
 def test_demo_writes_the_report_and_pictures_and_replaces_its_own_output(tmp_path):
     out = tmp_path / "demo"
     cmd = [sys.executable, str(ROOT / "scripts" / "demo.py"), f"out={out}", "episodes=2"]

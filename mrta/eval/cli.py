@@ -205,6 +205,9 @@ def markdown(report: dict[str, Any]) -> str:
     lines += ["", "Collisions by what was hit (robots' first collisions; driving into it / struck standing or moving away):", ""]
     lines += ["| hit | driving_into | struck |", "| --- | ---: | ---: |"]
     lines += [f"| {k} | {v['driving_into']} | {v['struck']} |" for k, v in report["collisions_by_cause"].items()]
+    sides = report["mover_strikes_by_bearing"]
+    lines += ["", "Collisions with a moving obstacle by where it was, seen from the robot (front: within 45 degrees of "
+              "its heading, side: 45 to 135, back: behind): " + ", ".join(f"{k} {v}" for k, v in sides.items())]
     lines += ["", "Per robot (the paper's Tables 2 and 3; velocities in m/s and rad/s, times in s):", ""]
     lines += ["| " + " | ".join(ROBOT_KEYS) + " |", "|" + " ---: |" * len(ROBOT_KEYS)]
     for row in report["per_robot"]:

@@ -57,6 +57,10 @@ class EpisodeLog:
     """The generator seed its layout was spawned from."""
     layout: dict | None = None
     """Obstacles and arena size at the start (numpy arrays), for pictures."""
+    headings: np.ndarray | None = None
+    """``[T + 1, R]`` robot headings (rad), the start included."""
+    mover_positions: np.ndarray | None = None
+    """``[T + 1, M, 2]`` centres of the episode's moving obstacles, the start included."""
 
 
 def bootstrap_ci(values: np.ndarray, *, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
@@ -135,6 +139,31 @@ def collision_breakdown(episodes: list[EpisodeLog]) -> dict[str, dict[str, int]]
         for code, struck in zip(ep.collision_cause, ep.collision_struck, strict=True):
             if code > 0:
                 out[CONTACT_CAUSES[code]]["struck" if struck else "driving_into"] += 1
+    return out
+
+
+MOVER_BEARINGS = ("front", "side", "back")
+"""Where a moving obstacle that a robot collided with was, seen from the robot: within 45 degrees
+of its heading, 45 to 135 degrees off it, or behind."""
+
+
+def mover_strike_bearings(episodes: list[EpisodeLog]) -> dict[str, int]:
+    """Robots' first collisions with a moving obstacle, counted by the bearing of the nearest
+    moving obstacle in the robot's frame at that step (``MOVER_BEARINGS``); episodes recorded
+    without headings or mover paths are skipped."""
+    from mrta.envs.physics import CONTACT_CAUSES
+
+    mover = CONTACT_CAUSES.index("moving_obstacle")
+    out = dict.fromkeys(MOVER_BEARINGS, 0)
+    for ep in episodes:
+        if ep.collision_cause is None or ep.headings is None or ep.mover_positions is None or not ep.mover_positions.shape[1]:
+            continue
+        for r in np.nonzero(ep.collision_cause == mover)[0]:
+            t = int(round(ep.collision_time[r] / ep.control_period))
+            rel = ep.mover_positions[t] - ep.positions[t, r]
+            k = int(np.linalg.norm(rel, axis=-1).argmin())
+            off = abs(np.angle(np.exp(1j * (np.arctan2(rel[k, 1], rel[k, 0]) - ep.headings[t, r]))))
+            out[MOVER_BEARINGS[0 if off < np.pi / 4 else 1 if off <= 3 * np.pi / 4 else 2]] += 1
     return out
 
 
@@ -236,6 +265,7 @@ def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, 
         "timeout_stalled_rate": float(np.mean([k == "stalled" for k in kinds])),
         "timeout_driving_rate": float(np.mean([k == "still_driving" for k in kinds])),
         "collisions_by_cause": collision_breakdown(episodes),
+        "mover_strikes_by_bearing": mover_strike_bearings(episodes),
         "goal_rate": float(np.mean([(ep.claimed_goal >= 0).sum() / max(len(ep.goals), 1) for ep in episodes])),
         "makespan_mean": _mean_std(spans)[0],
         "makespan_std": _mean_std(spans)[1],

@@ -27,7 +27,8 @@ def _rgb(r: int) -> tuple[float, float, float]:
 
 
 def plot_trajectories(ep: EpisodeLog, layout: dict, path: Path, *, title: str = "") -> Path:
-    """One episode: obstacles at its start, goals, each robot's path in its own colour."""
+    """One episode: obstacles at its start, goals, each robot's path in its own colour, and the
+    moving obstacles' paths dotted where they were recorded."""
     fig, ax = _figure(5, 5)
     side = float(layout["arena_size"])
     ax.add_patch(Polygon([(0, 0), (side, 0), (side, side), (0, side)], closed=True, fill=False, lw=2))
@@ -42,6 +43,9 @@ def plot_trajectories(ep: EpisodeLog, layout: dict, path: Path, *, title: str = 
     for p, r, a in zip(layout["mov_pos"], layout["mov_r"], layout["mov_active"], strict=True):
         if a:
             ax.add_patch(Circle(p, r, color=(0.63, 0.24, 0.63), alpha=0.5))
+    if ep.mover_positions is not None:  # each moving obstacle's path, dotted
+        for m in range(ep.mover_positions.shape[1]):
+            ax.plot(ep.mover_positions[:, m, 0], ep.mover_positions[:, m, 1], ":", color=(0.63, 0.24, 0.63), lw=1)
     for g, p in enumerate(ep.goals):
         owner = np.nonzero(ep.claimed_goal == g)[0]
         colour = _rgb(int(owner[0])) if owner.size else (0.8, 0.67, 0.0)

@@ -102,7 +102,9 @@ def run_episodes(
 
     def fresh(i: int, snap: dict) -> dict:
         R = int(snap["robot_active"][i].sum())
-        return {"pos": [snap["robot_pos"][i, :R].copy()], "cmd": [], "acting": [], "R": R,
+        movers = snap["mov_active"][i]
+        return {"pos": [snap["robot_pos"][i, :R].copy()], "yaw": [snap["robot_yaw"][i, :R].copy()],
+                "movers": [snap["mov_pos"][i][movers].copy()], "mover_slots": movers.copy(), "cmd": [], "acting": [], "R": R,
                 "arrival": np.full(R, np.nan), "collision": np.full(R, np.nan), "occupied": 0,
                 "cause": np.zeros(R, dtype=np.int64), "struck": np.zeros(R, dtype=bool),
                 "at_goal": np.zeros(R, dtype=bool), "goals": snap["goal_pos"][i][snap["goal_active"][i]].copy(),
@@ -142,6 +144,8 @@ def run_episodes(
                     continue
                 b, R = bufs[i], bufs[i]["R"]
                 b["pos"].append(snap["robot_pos"][i, :R].copy())
+                b["yaw"].append(snap["robot_yaw"][i, :R].copy())
+                b["movers"].append(snap["mov_pos"][i][b["mover_slots"]].copy())
                 b["cmd"].append(snap["robot_cmd"][i, :R].copy())
                 b["acting"].append(acting[i, :R].copy())
                 hit = reached[i, :R] & np.isnan(b["arrival"])
@@ -182,6 +186,8 @@ def run_episodes(
                     index=int(counts[i]) * B + int(i),
                     layout_seed=episode_seed(seed, int(counts[i]) * B + int(i)),
                     layout=b["layout"],
+                    headings=np.stack(b["yaw"]),
+                    mover_positions=np.stack(b["movers"]),
                 ))
                 counts[i] += 1
                 if bar is not None:
