@@ -214,6 +214,31 @@ def test_exported_actor_matches_the_torch_module(checkpoint, tmp_path, fmt):
     assert export_main([f"checkpoint={checkpoint}", f"format={fmt}", f"out={out}"]) == 2  # exists: not overwritten
 
 
+def test_set_goal_encoder_trains_exports_and_agrees_with_onnx(tmp_path):
+    import onnxruntime as ort
+
+    from mrta.eval.export import INPUT_NAMES, example_inputs, robot_actor
+    from mrta.eval.export import main as export_main
+    from mrta.models.policy import encoder_of
+    from mrta.train.cli import main as train_main
+    from mrta.train.evaluate import load_model
+
+    assert train_main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=att", "model.goals=set",
+                       "collector.total_frames=256"]) == 0
+    ckpt, out = tmp_path / "att" / "checkpoints" / "last.pt", tmp_path / "att.onnx"
+    model, cfg, _ = load_model(ckpt)
+    assert cfg.model.goals == "set" and hasattr(encoder_of(model), "goal_tokens")
+    assert export_main([f"checkpoint={ckpt}", "format=onnx", f"out={out}"]) == 0
+    actor = robot_actor(model)
+    torch.manual_seed(0)
+    x = example_inputs(actor.encoder.shapes, (1,))
+    x = (torch.randn_like(x[0]), torch.randn_like(x[1]), *x[2:])
+    with torch.no_grad():
+        want = [t.numpy() for t in actor(*x)]
+    got = ort.InferenceSession(str(out)).run(None, {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)})
+    assert [g.tolist() for g in got] == [w.tolist() for w in want]
+
+
 def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 

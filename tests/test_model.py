@@ -143,16 +143,20 @@ def test_bfloat16_precision_keeps_float32_outputs_and_weights(setup):
         set_precision(ac, "fp16", "cpu")
 
 
+@pytest.mark.parametrize("goals", ["flat", "set"])
 @pytest.mark.parametrize("bins", [90, 45])
 @pytest.mark.parametrize("claimed", [True, False])
 @pytest.mark.parametrize("preset", ["default", "paper"])
-def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins):
+def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins, goals):
     from mrta.eval.export import example_inputs
     from mrta.models.policy import PRESETS, Encoder, WrapPad
 
     shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=bins, claimed_flags=claimed)
     torch.manual_seed(0)
-    enc = Encoder(shapes, PRESETS[preset]).eval()
+    enc = Encoder(shapes, PRESETS[preset], goals).eval()
+    if goals == "set":  # the zero-initialised null token as after training
+        with torch.no_grad():
+            enc.goal_tokens.null.normal_(0, 0.5)
     fast = enc.for_inference()
     x = list(example_inputs(shapes, (64,)))
     x[4] = torch.rand(64, 4) < 0.7  # some goals and robots masked
@@ -183,3 +187,38 @@ def test_lidar_max_pool_takes_the_same_values_with_and_without_autograd():
     assert torch.equal(without, with_grad.detach())
     (g,) = torch.autograd.grad(with_grad.sum(), x)
     assert g.sum().item() == 5 * 3 * 4  # one unit of gradient per window maximum
+
+
+def _goal_inputs(seed: int, n: int = 32):
+    from mrta.eval.export import example_inputs
+
+    shapes = ObservationShapes(history=2, goals=4, robots=4, lidar_bins=90, claimed_flags=True)
+    torch.manual_seed(seed)
+    x = list(example_inputs(shapes, (n,)))
+    x[0], x[1] = torch.randn_like(x[0]), torch.randn_like(x[1])  # goals [n, H, 4, G], others [n, H, R-1, 4, G]
+    x[4] = torch.rand(n, 4) < 0.7  # goal mask
+    x[4][:3] = False  # robots without a valid goal (the null token alone)
+    x[6] = (torch.rand(n, 4) < 0.5).float()
+    return shapes, x
+
+
+@pytest.mark.parametrize("goals", ["flat", "set"])
+def test_only_the_set_goal_encoder_ignores_the_goal_order(goals):
+    from mrta.models.policy import PRESETS, Encoder
+
+    shapes, x = _goal_inputs(0)
+    torch.manual_seed(1)
+    enc = Encoder(shapes, PRESETS["default"], goals).eval()
+    with torch.no_grad():
+        for prm in enc.parameters():
+            prm.add_(0.1 * torch.randn_like(prm))
+    perm = torch.tensor([2, 0, 3, 1])
+    y = [x[0][..., perm], x[1][..., perm], x[2], x[3], x[4][..., perm], x[5], x[6][..., perm]]
+    masked = list(x)
+    masked[0] = torch.where(x[4][:, None, None, :], x[0], 1e3)  # what masked goal slots hold cannot matter
+    masked[6] = torch.where(x[4], x[6], 1.0)
+    with torch.no_grad():
+        ref, permuted, junk = enc(*x), enc(*y), enc(*masked)
+    assert torch.isfinite(ref).all()
+    assert torch.allclose(junk, ref, atol=1e-5)
+    assert torch.allclose(permuted, ref, atol=1e-5) == (goals == "set")

@@ -37,6 +37,7 @@ model:
   precision: auto             # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
   critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
+  goals: flat                 # flat | set: one token per goal through a DeepSets encoder (any goal order)
 ppo:
   loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module

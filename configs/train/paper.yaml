@@ -19,6 +19,7 @@ model:
   precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
   critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
+  goals: flat                 # flat | set: one token per goal through a DeepSets encoder (any goal order)
 ppo:
   loss: ClipPPOLoss           # Algorithm 1: clipped surrogate
   loss_kwargs: {}             # extra keyword arguments

@@ -7,7 +7,9 @@ angular velocity) and a tanh value head with a linear output.
 - lidar: 1-D convolutions over the beams with *circular* padding (beam 359 neighbours beam 0),
   history frames and the reading/derivative pair as input channels;
 - goals, other robots: masked and flattened into linear layers (the goal slots keep their
-  identity, which the policy needs to drive to one of them);
+  identity, which the policy needs to drive to one of them), or (``goals="set"``) one token
+  per goal, the robot's own and each teammate's features of it, through a permutation-
+  invariant set encoder (``GoalSet``);
 - time: one scaled scalar.
 
 Masked goals and robots are multiplied by zero *inside* the model, so whatever the
@@ -177,10 +179,44 @@ def _scaled(x: Tensor, scale: Tensor | None) -> Tensor:
     return x if scale is None else x * scale
 
 
+GoalEncoding = Literal["flat", "set"]
+
+
+class GoalSet(nn.Module):
+    """Goal tokens ``[*, G, features]`` (valid where ``[*, G]``) to one ``out`` vector, the same
+    for any order of the goal slots (DeepSets with attention pooling): a ReLU embedding of
+    each token, a ReLU layer over each token next to the max over all tokens (so a goal is
+    seen against the others), then the softmax-weighted sum of the tokens (a learned score per
+    token: which goal the robot weighs) beside their max, through a ReLU layer. A learned null
+    token is always present, so a robot with no valid goal still has one; invalid goals get no
+    weight and take no part in the maxima."""
+
+    def __init__(self, features: int, width: int, out: int) -> None:
+        super().__init__()
+        self.embed = nn.Linear(features, width)
+        self.null = nn.Parameter(torch.zeros(1, 1, width))
+        self.mix = nn.Linear(2 * width, width)
+        self.score = nn.Linear(width, 1)
+        self.out = nn.Linear(2 * width, out)
+
+    def forward(self, tokens: Tensor, valid: Tensor) -> Tensor:
+        batch = tokens.shape[:-2]
+        x = torch.relu(self.embed(tokens.reshape(-1, *tokens.shape[-2:])))  # [n, G, width]
+        n = x.shape[0]
+        x = torch.cat((self.null.expand(n, 1, -1).to(x.dtype), x), dim=1)
+        invalid = ~torch.cat((valid.new_ones(n, 1), valid.reshape(n, -1)), dim=1)  # [n, G + 1]
+        context = x.masked_fill(invalid.unsqueeze(-1), float("-inf")).amax(1, keepdim=True)
+        x = torch.relu(self.mix(torch.cat((x, context.expand_as(x)), dim=-1)))
+        weight = self.score(x).squeeze(-1).masked_fill(invalid, float("-inf")).softmax(-1)  # [n, G + 1]
+        pooled = (weight.unsqueeze(-1).to(x.dtype) * x).sum(1)
+        peak = x.masked_fill(invalid.unsqueeze(-1), float("-inf")).amax(1)
+        return torch.relu(self.out(torch.cat((pooled, peak), dim=-1))).reshape(*batch, -1)
+
+
 class Encoder(nn.Module):
     """Observation parts to the shared hidden vector (the trunk included)."""
 
-    def __init__(self, shapes: ObservationShapes, cfg: ModelConfig) -> None:
+    def __init__(self, shapes: ObservationShapes, cfg: ModelConfig, goals: GoalEncoding = "flat") -> None:
         super().__init__()
         self.shapes, self.cfg = shapes, cfg
         H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
@@ -205,8 +241,14 @@ class Encoder(nn.Module):
             convs.append(LidarMaxPool(length, cfg.lidar_pool))
             length = cfg.lidar_pool
         self.lidar = nn.Sequential(*convs, nn.Flatten(), nn.Linear(channels * length, cfg.lidar_embed), nn.ReLU())
-        self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
-        self.others = nn.Sequential(nn.Linear(H * (R - 1) * 4 * G, cfg.others_embed), nn.ReLU())
+        if goals not in get_args(GoalEncoding):
+            raise ValueError(f"goals must be one of {', '.join(get_args(GoalEncoding))}, not {goals!r}")
+        self.goal_encoding = goals
+        if goals == "flat":
+            self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
+            self.others = nn.Sequential(nn.Linear(H * (R - 1) * 4 * G, cfg.others_embed), nn.ReLU())
+        else:  # a token per goal: the robot's features of it, each teammate's, its claimed flag
+            self.goal_tokens = GoalSet(H * 4 * R + shapes.claimed_flags, cfg.goal_embed, cfg.goal_embed + cfg.others_embed)
         width = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed + 1
         self.trunk = _mlp([width, *cfg.trunk], nn.ReLU)
         self.out_features = cfg.trunk[-1]
@@ -239,14 +281,20 @@ class Encoder(nn.Module):
         g = _scaled(goals, self.feature_scale) * gm.unsqueeze(-2).unsqueeze(-3)  # [*, H, 4, G]
         om = other_mask.to(goals.dtype)[..., None, :, None, None] * gm[..., None, None, None, :]
         o = _scaled(others, self.feature_scale) * om  # [*, H, R-1, 4, G]
-        parts = [g.reshape(*batch, -1)]
-        if self.shapes.claimed_flags:
-            parts.append(goal_claimed * gm)
-        x_goals = self.goals(torch.cat(parts, dim=-1))
-        x_others = self.others(o.reshape(*batch, -1))
+        if self.goal_encoding == "flat":
+            parts = [g.reshape(*batch, -1)]
+            if self.shapes.claimed_flags:
+                parts.append(goal_claimed * gm)
+            x_goal_part = torch.cat((self.goals(torch.cat(parts, dim=-1)), self.others(o.reshape(*batch, -1))), dim=-1)
+        else:
+            G = gm.shape[-1]
+            parts = [g.reshape(*batch, -1, G), o.reshape(*batch, -1, G)]  # [*, H*4, G], [*, H*(R-1)*4, G]
+            if self.shapes.claimed_flags:
+                parts.append((goal_claimed * gm).unsqueeze(-2))
+            x_goal_part = self.goal_tokens(torch.cat(parts, dim=-2).transpose(-1, -2), goal_mask)
         scan = _scaled(lidar, self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
         x_lidar = self.lidar(wrap_pad(scan, self.input_pad)).reshape(*batch, -1)
-        x = torch.cat((x_lidar, x_goals, x_others, _scaled(time, self.time_scale)), dim=-1)
+        x = torch.cat((x_lidar, x_goal_part, _scaled(time, self.time_scale)), dim=-1)
         return self.trunk(x)
 
     def for_inference(self) -> Encoder:
@@ -277,9 +325,13 @@ class Encoder(nn.Module):
                 else:
                     layers.append(m)
             enc.lidar = nn.Sequential(*layers)
-            goal_features = H * 4 * G  # then the G claimed flags, which are not scaled
-            enc.goals[0].weight[:, :goal_features].mul_(self.feature_scale.expand(H, 4, G).reshape(-1))
-            enc.others[0].weight.mul_(self.feature_scale.expand(H, R - 1, 4, G).reshape(-1))
+            if self.goal_encoding == "flat":
+                goal_features = H * 4 * G  # then the G claimed flags, which are not scaled
+                enc.goals[0].weight[:, :goal_features].mul_(self.feature_scale.expand(H, 4, G).reshape(-1))
+                enc.others[0].weight.mul_(self.feature_scale.expand(H, R - 1, 4, G).reshape(-1))
+            else:  # token features: own (H, 4), teammates' (H, R-1, 4), then the unscaled flag
+                scale = self.feature_scale.view(4).repeat(H * R)
+                enc.goal_tokens.embed.weight[:, : H * R * 4].mul_(scale)
             enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time: the trunk input's last column
         enc.feature_scale = enc.lidar_scale = enc.time_scale = None
         return enc.eval()
@@ -337,6 +389,7 @@ def make_actor_critic(
     action_spec=None,
     memory: Memory = "none",
     critic: Critic = "decentralized",
+    goals: GoalEncoding = "flat",
 ) -> ActorValueOperator:
     """The actor-critic: ``.get_policy_operator()`` samples ``("agents", "action", name)`` with
     per-head log-probs; ``.get_value_operator()`` writes ``("agents", "state_value")``.
@@ -348,11 +401,14 @@ def make_actor_critic(
     head the mean of the teammates' trunk outputs (``TeamMean``, written as ``TEAM``) besides
     the robot's own; ``decentralized``: its own only. ``loss_value_head`` is what a loss runs.
 
+    ``goals``: ``flat`` (the goal and teammate features through linear layers) or ``set``
+    (``GoalSet`` over one token per goal, as wide as the two flat embeddings together).
+
     ``ExplorationType.DETERMINISTIC`` (``set_exploration_type``) picks the most probable bin of
     each head, as the paper does at test time.
     """
     cfg = PRESETS[preset] if isinstance(preset, str) else preset
-    encoder = Encoder(shapes, cfg)
+    encoder = Encoder(shapes, cfg, goals)
     common = TensorDictModule(encoder, in_keys=observation_keys(shapes), out_keys=[HIDDEN])
     features = HIDDEN
     if memory != "none":

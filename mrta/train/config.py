@@ -73,6 +73,10 @@ class ModelCfg:
     critic: Literal["decentralized", "centralized"] = "decentralized"
     """centralized: the value head also reads the mean of the teammates' trunk outputs (MAPPO-style;
     the actor stays decentralized); needs memory: none and a PPO loss."""
+    goals: Literal["flat", "set"] = "flat"
+    """flat: goal and teammate features through linear layers; set: one token per goal (the
+    robot's and each teammate's features of it) through a DeepSets encoder with attention
+    pooling (mrta.models.policy.GoalSet): the same function of any goal order."""
 
 
 @dataclass(frozen=True)

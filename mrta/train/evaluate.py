@@ -32,7 +32,8 @@ def load_model(checkpoint: str | Path):
         shapes = ObservationShapes(**state["observation_shapes"])
     except (ConfigError, TypeError) as e:
         raise CheckpointError(f"checkpoint {checkpoint}: its stored configuration is not valid here ({e})") from None
-    model = make_actor_critic(shapes, preset=cfg.model.preset, memory=cfg.model.memory, critic=cfg.model.critic)
+    model = make_actor_critic(shapes, preset=cfg.model.preset, memory=cfg.model.memory, critic=cfg.model.critic,
+                              goals=cfg.model.goals)
     restore(model, state["model"], checkpoint)
     return model.eval(), cfg, shapes
 

@@ -167,7 +167,8 @@ class Trainer:
             raise ConfigError(f"model.memory: {cfg.model.memory} needs observation.history: 1 (the recurrent core "
                               f"replaces the frame stack), got {self.shapes.history}")
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec,
-                                       memory=cfg.model.memory, critic=cfg.model.critic)
+                                       memory=cfg.model.memory, critic=cfg.model.critic,
+                                       goals=cfg.model.goals)
         self.model.to(self.device)
         self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
         probe.close()
