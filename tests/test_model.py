@@ -162,7 +162,7 @@ def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins,
     x[4] = torch.rand(64, 4) < 0.7  # some goals and robots masked
     x[5] = torch.rand(64, 3) < 0.7
     if not claimed:
-        x[6] = None
+        x = x[:6]
     with torch.no_grad():
         want, got = enc(*x), fast(*x)
     assert torch.allclose(got, want, atol=1e-5, rtol=1e-4)

@@ -26,7 +26,7 @@ from torchrl.envs import EnvBase
 
 from mrta.envs.actions import commands
 from mrta.envs.geometry import circle_sdf
-from mrta.envs.observation import Observer
+from mrta.envs.observation import Observer, tracked_movers
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.sim import World
@@ -249,6 +249,10 @@ class MultiRobotEnv(EnvBase):
         }
         if self.spec.observation.claimed_flags:
             obs["goal_claimed"] = ((w.goal_owner >= 0).unsqueeze(1) & goal_mask).float()
+        if self.spec.observation.movers:
+            obs["movers"], obs["mover_mask"] = tracked_movers(
+                w.robot_pos, w.robot_yaw, w.robot_active, w.mov_pos, w.mov_vel, w.mov_r, w.mov_active,
+                self.spec.observation.movers, self.spec.lidar.range_max)
         owner = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)  # [B, R, G]
         claimed_goal = torch.where(owner.any(-1), owner.float().argmax(-1), -1)
         agents = TensorDict(

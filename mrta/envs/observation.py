@@ -5,6 +5,8 @@
   ``i+1, i+2, ...`` (mod R) so that every robot sees its team in the same relative order.
 - ``lidar``  ``[H, 2, bins]``: readings and their time derivative (O_l), min-pooled to ``bins``.
 - ``time``   ``[1]``: seconds since the episode started (O_t).
+- ``movers`` ``[K, 4]`` (``observation.movers = K > 0``, not in the paper): the nearest tracked
+  moving obstacles, centre and velocity in the robot's frame, with ``mover_mask`` ``[K]``.
 
 Frames are newest first; a reset fills the whole history with the first frame (derivatives 0).
 Inactive goals and robots are zero here and flagged by the masks.
@@ -23,6 +25,33 @@ from mrta.envs.scenario import ScenarioSpec
 def wrap_angle(a: Tensor) -> Tensor:
     """Angles mapped to ``[-pi, pi)``."""
     return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def tracked_movers(robot_pos: Tensor, robot_yaw: Tensor, robot_active: Tensor, mov_pos: Tensor, mov_vel: Tensor,
+                   mov_r: Tensor, mov_active: Tensor, k: int, reach: float) -> tuple[Tensor, Tensor]:
+    """``[B, R, k, 4]`` the ``k`` nearest active moving obstacles whose surface is within
+    ``reach`` of each active robot's centre, nearest first: centre ``(x, y)`` and velocity
+    ``(vx, vy)`` in the robot's frame (x ahead, y to its left); zero where the ``[B, R, k]``
+    mask is False (fewer in reach, or fewer slots than ``k``). Occlusion is not modelled: a
+    tracker keeps a mover it saw a moment ago."""
+    B, R, M = robot_pos.shape[0], robot_pos.shape[1], mov_pos.shape[1]
+    c, s = robot_yaw.cos().unsqueeze(-1), robot_yaw.sin().unsqueeze(-1)  # [B, R, 1]
+
+    def to_robot(v: Tensor) -> Tensor:  # [B, R, M, 2] world vectors into each robot's frame
+        return torch.stack((c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0]), dim=-1)
+
+    rel = mov_pos.unsqueeze(1) - robot_pos.unsqueeze(2)  # [B, R, M, 2]
+    dist = rel.norm(dim=-1)
+    seen = mov_active.unsqueeze(1) & robot_active.unsqueeze(-1) & (dist - mov_r.unsqueeze(1) <= reach)
+    features = torch.cat((to_robot(rel), to_robot(mov_vel.unsqueeze(1).expand(B, R, M, 2))), dim=-1)
+    n = min(k, M)
+    order = torch.where(seen, dist, torch.inf).topk(n, dim=-1, largest=False).indices  # [B, R, n]
+    mask = seen.gather(-1, order)
+    features = features.gather(2, order.unsqueeze(-1).expand(B, R, n, 4)) * mask.unsqueeze(-1)
+    if n < k:
+        features = torch.cat((features, features.new_zeros(B, R, k - n, 4)), dim=2)
+        mask = torch.cat((mask, mask.new_zeros(B, R, k - n)), dim=2)
+    return features, mask
 
 
 class Observer:

@@ -190,6 +190,7 @@ def _check_ranges(s: ScenarioSpec) -> None:
          f"must be < lidar.range_max={s.lidar.range_max}, got {s.lidar.range_min}")
     need(s.lidar.beams >= 4, "lidar.beams", f"must be >= 4, got {s.lidar.beams}")
     need(s.observation.history >= 1, "observation.history", f"must be >= 1, got {s.observation.history}")
+    need(s.observation.movers >= 0, "observation.movers", f"must be >= 0, got {s.observation.movers}")
     bins = s.lidar_bins
     need(bins >= 1 and s.lidar.beams % bins == 0, "observation.lidar_bins",
          f"must divide lidar.beams={s.lidar.beams}, got {bins}")

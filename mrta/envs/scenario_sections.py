@@ -141,6 +141,11 @@ class Observation:
     hide_claimed: bool = False
     """Mask a claimed goal out of every other robot's observation (goal_mask), as if the claim were broadcast
     and the goal removed from the task list; the robot parked on it stays visible to the lidar."""
+    movers: int = 0
+    """Tracked moving obstacles per robot (not in the paper; docs/paper-deviations.md): the
+    nearest ``movers`` active moving obstacles whose surface is within ``lidar.range_max``,
+    each as its centre and velocity in the robot's frame (what a lidar obstacle tracker on the
+    robot reports), nearest first, with a mask; 0: none (the paper's observation)."""
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """The TorchRL specs of ``MultiRobotEnv``: what every step's tensordict holds, with its shape.
 
-Batch ``[B]``, agent slots ``R``, goal slots ``G``, history ``H``, lidar bins ``L``; the layout
-is fixed by the scenario's slots for the whole run (a stage may activate fewer).
+Batch ``[B]``, agent slots ``R``, goal slots ``G``, history ``H``, lidar bins ``L``, tracked
+movers ``K``; the layout is fixed by the scenario's slots for the whole run (a stage may
+activate fewer).
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ def env_specs(spec: ScenarioSpec, num_envs: int, reward_terms: list[str], device
     }
     if spec.observation.claimed_flags:
         obs["goal_claimed"] = f(G)
+    if spec.observation.movers:
+        obs["movers"] = f(spec.observation.movers, 4)
+        obs["mover_mask"] = flag(R, spec.observation.movers)
     agents = Composite(
         observation=Composite(obs, shape=(B, R), device=dev),
         active=flag(R, 1),

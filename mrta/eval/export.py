@@ -5,9 +5,10 @@ batch dimension needed, but one is accepted), the two action bins out (the most 
 of each head, as at evaluation). No torchrl or tensordict is needed to run the exported file.
 Inputs, in order: goals [H, 4, G], others [H, R-1, 4, G], lidar [H, 2, L], time [1],
 goal_mask [G] (bool), other_mask [R-1] (bool), goal_claimed [G] (float 0/1; ignored by models
-trained without observation.claimed_flags); a recurrent model (``model.memory: gru | lstm``)
-takes recurrent_state [S, 1, width] too (zeros at an episode's start) and returns
-next_recurrent_state, to pass in at the next step.
+trained without observation.claimed_flags); a model trained with ``observation.movers: K``
+takes movers [K, 4] and mover_mask [K] (bool) next; a recurrent model (``model.memory: gru |
+lstm``) takes recurrent_state [S, 1, width] last (zeros at an episode's start) and returns
+next_recurrent_state, to pass in at the next step (``input_names``).
 """
 
 from __future__ import annotations
@@ -36,22 +37,37 @@ from mrta.models.policy import (
 )
 
 
+INPUT_NAMES = ["goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed"]
+"""The inputs every exported actor takes first."""
+MOVER_INPUTS = ["movers", "mover_mask"]
+"""Then these, for a model trained with ``observation.movers``."""
+RECURRENT_INPUT = "recurrent_state"
+"""Then this, for a recurrent model."""
+OUTPUT_NAMES = ["linear_bin", "angular_bin"]
+
+
+def input_names(shapes: ObservationShapes, recurrent: bool) -> list[str]:
+    """The inputs of the exported actor of a model with these observation shapes, in order."""
+    return [*INPUT_NAMES, *(MOVER_INPUTS if shapes.movers else []), *([RECURRENT_INPUT] if recurrent else [])]
+
+
 class RobotActor(nn.Module):
     """Encoder + policy head of the shared network (and its recurrent core, where it has one),
-    greedy action for one robot."""
+    greedy action for one robot; takes the tensors ``input_names`` in that order."""
 
     def __init__(self, encoder: Encoder, head: PolicyHead, rnn: nn.GRU | nn.LSTM | None = None) -> None:
         super().__init__()
         self.encoder, self.head, self.rnn = encoder, head, rnn
+        self.input_names = input_names(encoder.shapes, rnn is not None)
 
-    def forward(self, goals: Tensor, others: Tensor, lidar: Tensor, time: Tensor, goal_mask: Tensor,
-                other_mask: Tensor, goal_claimed: Tensor, recurrent_state: Tensor | None = None) -> tuple[Tensor, ...]:
-        claimed = goal_claimed if self.encoder.shapes.claimed_flags else None
-        hidden = self.encoder(goals, others, lidar, time, goal_mask, other_mask, claimed)
+    def forward(self, *inputs: Tensor) -> tuple[Tensor, ...]:
+        named = dict(zip(self.input_names, inputs, strict=True))
+        hidden = self.encoder(*(named[n] for n in self.encoder.input_names))
         if self.rnn is None:
             lin, ang = self.head(hidden)
             return lin.argmax(-1), ang.argmax(-1)
         batch = hidden.shape[:-1]
+        recurrent_state = named[RECURRENT_INPUT]
         state = recurrent_state.reshape(-1, *recurrent_state.shape[-3:])
         memory, nxt = cell_step(self.rnn, hidden.reshape(-1, hidden.shape[-1]), state)
         lin, ang = self.head(memory.reshape(*batch, -1))
@@ -73,10 +89,11 @@ def inference_actor(model) -> RobotActor:
 
 
 def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tuple[Tensor, ...]:
-    """Random inputs of one robot's observation (``batch`` leading dims)."""
-    H, G, R, L = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins
+    """Random inputs of one robot's observation (``batch`` leading dims): ``INPUT_NAMES``, then
+    ``MOVER_INPUTS`` where the shapes have movers."""
+    H, G, R, L, K = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins, shapes.movers
     g = torch.Generator().manual_seed(0)
-    return (
+    inputs = (
         torch.randn(*batch, H, 4, G, generator=g),
         torch.randn(*batch, H, R - 1, 4, G, generator=g),
         torch.rand(*batch, H, 2, L, generator=g) * 3.5,
@@ -85,10 +102,9 @@ def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tu
         torch.ones(*batch, R - 1, dtype=torch.bool),
         (torch.rand(*batch, G, generator=g) < 0.5).float(),
     )
-
-
-INPUT_NAMES = ["goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed"]
-OUTPUT_NAMES = ["linear_bin", "angular_bin"]
+    if K:
+        inputs += (torch.randn(*batch, K, 4, generator=g), torch.rand(*batch, K, generator=g) < 0.7)
+    return inputs
 
 
 @dataclass(frozen=True)
@@ -112,18 +128,18 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     actor = inference_actor(model)
     scenario = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     inputs = example_inputs(actor.encoder.shapes, (1,))
-    inputs_names, output_names = INPUT_NAMES, OUTPUT_NAMES
+    output_names = OUTPUT_NAMES
     if actor.rnn is not None:
         states = 1 if isinstance(actor.rnn, nn.GRU) else 2
         inputs = (*inputs, inputs[0].new_zeros(1, states, actor.rnn.num_layers, actor.rnn.hidden_size))
-        inputs_names, output_names = [*INPUT_NAMES, "recurrent_state"], [*OUTPUT_NAMES, "next_recurrent_state"]
+        output_names = [*OUTPUT_NAMES, "next_recurrent_state"]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     if fmt == "torchscript":
         traced = torch.jit.trace(actor, inputs)
         traced.save(str(tmp))
     else:
-        torch.onnx.export(actor, inputs, str(tmp), input_names=inputs_names, output_names=output_names,
+        torch.onnx.export(actor, inputs, str(tmp), input_names=actor.input_names, output_names=output_names,
                           dynamo=True, external_data=False)
         add_metadata(tmp, {"mrta.scenario": json.dumps(dataclasses.asdict(scenario)),
                            "mrta.action_bins": str(ACTION_BINS)})

@@ -10,6 +10,8 @@ angular velocity) and a tanh value head with a linear output.
   identity, which the policy needs to drive to one of them), or (``goals="set"``) one token
   per goal, the robot's own and each teammate's features of it, through a permutation-
   invariant set encoder (``GoalSet``);
+- tracked moving obstacles (``observation.movers``): their scaled centres and velocities,
+  masked and flattened into a linear layer;
 - time: one scaled scalar.
 
 Masked goals and robots are multiplied by zero *inside* the model, so whatever the
@@ -53,6 +55,8 @@ class ObservationShapes:
     """Whether ``goal_claimed`` is part of the observation."""
     action_bins: int = 17
     """Categories of each action head."""
+    movers: int = 0
+    """Tracked moving obstacles K in the observation (``movers`` ``[K, 4]``); 0: none."""
 
     @classmethod
     def from_spec(cls, spec) -> ObservationShapes:
@@ -65,6 +69,7 @@ class ObservationShapes:
             robots=obs["others"].shape[-3] + 1,
             lidar_bins=obs["lidar"].shape[-1],
             claimed_flags="goal_claimed" in obs.keys(),
+            movers=obs["movers"].shape[-2] if "movers" in obs.keys() else 0,
         )
 
 
@@ -98,6 +103,12 @@ class ModelConfig:
     """Lidar rates are multiplied by this (per-step change in range units)."""
     time_scale: float = 1.0 / 120.0
     """Elapsed time is multiplied by this (1 / T_max)."""
+    movers_embed: int = 32
+    """Embedding width of the tracked moving obstacles (used where the observation has them)."""
+    mover_position_scale: float = 1.0 / 3.5
+    """Tracked mover centres are multiplied by this (1 / lidar range)."""
+    mover_velocity_scale: float = 1.0 / 0.26
+    """Tracked mover velocities are multiplied by this (1 / the robot's top speed)."""
 
 
 PRESETS: dict[str, ModelConfig] = {
@@ -249,22 +260,31 @@ class Encoder(nn.Module):
             self.others = nn.Sequential(nn.Linear(H * (R - 1) * 4 * G, cfg.others_embed), nn.ReLU())
         else:  # a token per goal: the robot's features of it, each teammate's, its claimed flag
             self.goal_tokens = GoalSet(H * 4 * R + shapes.claimed_flags, cfg.goal_embed, cfg.goal_embed + cfg.others_embed)
+        self.input_names = observation_names(shapes)
+        """The observation entries ``forward`` takes, in order."""
         width = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed + 1
+        if shapes.movers:
+            self.movers = nn.Sequential(nn.Linear(shapes.movers * 4, cfg.movers_embed), nn.ReLU())
+            width += cfg.movers_embed
         self.trunk = _mlp([width, *cfg.trunk], nn.ReLU)
         self.out_features = cfg.trunk[-1]
         feature_scale = torch.tensor([cfg.distance_scale, 1.0 / torch.pi, cfg.rate_scale, cfg.rate_scale])
         self.register_buffer("feature_scale", feature_scale.view(4, 1), persistent=False)
         self.register_buffer("lidar_scale", torch.tensor([cfg.lidar_scale, cfg.lidar_rate_scale]).view(2, 1), persistent=False)
         self.register_buffer("time_scale", torch.tensor(cfg.time_scale), persistent=False)
+        mover_scale = torch.tensor([cfg.mover_position_scale] * 2 + [cfg.mover_velocity_scale] * 2)
+        self.register_buffer("mover_scale", mover_scale, persistent=False)
         self.autocast_dtype: torch.dtype | None = None
         """Run the encoder and trunk under ``torch.autocast`` in this dtype (``set_precision``);
         the output is float32 either way, so the heads and the loss stay in float32."""
 
     def forward(self, *observation: Tensor | None) -> Tensor:
+        """The hidden vector of the observation entries ``input_names``, in that order."""
+        named = dict(zip(self.input_names, observation, strict=True))
         if self.autocast_dtype is None:
-            return self._encode(*observation)
+            return self._encode(**named)
         with torch.autocast(observation[0].device.type, dtype=self.autocast_dtype):
-            return self._encode(*observation).float()
+            return self._encode(**named).float()
 
     def _encode(
         self,
@@ -275,6 +295,8 @@ class Encoder(nn.Module):
         goal_mask: Tensor,
         other_mask: Tensor,
         goal_claimed: Tensor | None = None,
+        movers: Tensor | None = None,
+        mover_mask: Tensor | None = None,
     ) -> Tensor:
         batch = goals.shape[:-3]
         gm = goal_mask.to(goals.dtype)  # [*, G]
@@ -294,7 +316,11 @@ class Encoder(nn.Module):
             x_goal_part = self.goal_tokens(torch.cat(parts, dim=-2).transpose(-1, -2), goal_mask)
         scan = _scaled(lidar, self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
         x_lidar = self.lidar(wrap_pad(scan, self.input_pad)).reshape(*batch, -1)
-        x = torch.cat((x_lidar, x_goal_part, _scaled(time, self.time_scale)), dim=-1)
+        parts = [x_lidar, x_goal_part]
+        if self.shapes.movers:
+            m = _scaled(movers, self.mover_scale) * mover_mask.to(movers.dtype).unsqueeze(-1)  # [*, K, 4]
+            parts.append(self.movers(m.reshape(*batch, -1)))
+        x = torch.cat((*parts, _scaled(time, self.time_scale)), dim=-1)
         return self.trunk(x)
 
     def for_inference(self) -> Encoder:
@@ -332,8 +358,10 @@ class Encoder(nn.Module):
             else:  # token features: own (H, 4), teammates' (H, R-1, 4), then the unscaled flag
                 scale = self.feature_scale.view(4).repeat(H * R)
                 enc.goal_tokens.embed.weight[:, : H * R * 4].mul_(scale)
+            if self.shapes.movers:
+                enc.movers[0].weight.mul_(self.mover_scale.repeat(self.shapes.movers))
             enc.trunk[0].weight[:, -1].mul_(self.time_scale)  # time: the trunk input's last column
-        enc.feature_scale = enc.lidar_scale = enc.time_scale = None
+        enc.feature_scale = enc.lidar_scale = enc.time_scale = enc.mover_scale = None
         return enc.eval()
 
 
@@ -374,12 +402,19 @@ class ConcatMLP(nn.Module):
 Critic = Literal["decentralized", "centralized"]
 
 
-def observation_keys(shapes: ObservationShapes) -> list[tuple[str, str, str]]:
-    """The encoder's input keys, in its argument order."""
+def observation_names(shapes: ObservationShapes) -> list[str]:
+    """The observation entries the encoder reads, in its argument order."""
     names = ["goals", "others", "lidar", "time", "goal_mask", "other_mask"]
     if shapes.claimed_flags:
         names.append("goal_claimed")
-    return [(*OBS, n) for n in names]
+    if shapes.movers:
+        names += ["movers", "mover_mask"]
+    return names
+
+
+def observation_keys(shapes: ObservationShapes) -> list[tuple[str, str, str]]:
+    """The encoder's input keys, in its argument order."""
+    return [(*OBS, n) for n in observation_names(shapes)]
 
 
 def make_actor_critic(
