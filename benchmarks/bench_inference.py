@@ -26,7 +26,7 @@ from tensordict.nn import set_composite_lp_aggregate
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from mrta.envs import make_env
-from mrta.eval.export import INPUT_NAMES, example_inputs, inference_actor, robot_actor
+from mrta.eval.export import example_inputs, inference_actor, robot_actor
 from mrta.models import ObservationShapes, count_parameters, make_actor_critic
 
 CASES = {"default": ("full", {"observation": {"lidar_bins": 90}}), "paper": ("paper", {})}
@@ -74,13 +74,13 @@ def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:
         for name, module in (("trained", actor), ("deployed", deployed)):
             path = Path(d) / f"{name}.onnx"
             with torch.no_grad():  # the unfolded actor pools by windows without autograd (exportable)
-                torch.onnx.export(module, x, str(path), input_names=INPUT_NAMES, dynamo=True,
+                torch.onnx.export(module, x, str(path), input_names=actor.input_names, dynamo=True,
                                   external_data=False, verbose=False)
             for threads in (1,) if name == "trained" else (1, 2):
                 opts = ort.SessionOptions()
                 opts.intra_op_num_threads = threads
                 sessions["trained" if name == "trained" else str(threads)] = ort.InferenceSession(str(path), opts)
-    feed = {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)}
+    feed = {n: v.numpy() for n, v in zip(actor.input_names, x, strict=True)}
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         t_policy = median_ms(lambda: policy(one.clone(False)), calls)
         t_eager = median_ms(lambda: actor(*x), calls)

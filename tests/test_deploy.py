@@ -52,15 +52,26 @@ class Step:
     goals: np.ndarray  # [G, 2]
     commands: list  # per robot (m/s, rad/s); (0, 0) for a robot that does not act
     observation: dict  # the env's per-robot observation entries [R, ...]
+    movers: np.ndarray  # [n, 5] the active moving obstacles (x, y, vx, vy, radius)
 
 
-def record(seed: int, episodes: int) -> list[list[Step]]:
-    """Episodes of the shipped ONNX actor inside the env, on the env's own observation."""
-    env = make_env("full", num_envs=1, **{"robots.max_reverse_speed": 0.0, "observation.lidar_bins": 90})
+def movers_of(w) -> np.ndarray:
+    """What a moving-obstacle tracker gives: ``[n, 5]`` (x, y, vx, vy, radius) of the active
+    movers of arena 0."""
+    tracks = torch.cat((w.mov_pos[0], w.mov_vel[0], w.mov_r[0, :, None]), -1)
+    return tracks[w.mov_active[0]].numpy()
+
+
+def record(seed: int, episodes: int, actor: Path = ACTOR) -> list[list[Step]]:
+    """Episodes of an ONNX actor inside the env of the scenario it carries, on the env's own
+    observation."""
+    from mrta.deploy.runner import read_scenario
+
+    session = ort.InferenceSession(str(actor), providers=["CPUExecutionProvider"])
+    env = make_env(read_scenario(session), num_envs=1)
     env.set_seed(seed)
-    session = ort.InferenceSession(str(ACTOR), providers=["CPUExecutionProvider"])
     names = [i.name for i in session.get_inputs()]
-    runner = PolicyRunner(ACTOR)  # only for its bin-to-twist mapping
+    runner = PolicyRunner(actor)  # only for its bin-to-twist mapping
     out = []
     for _ in range(episodes):
         td, steps = env.reset(), []
@@ -72,7 +83,7 @@ def record(seed: int, episodes: int) -> list[list[Step]]:
                 a, b = session.run(None, {k: v[i][None] for k, v in obs.items()})
                 lin[0, i], ang[0, i] = int(a[0]), int(b[0])
             commands = [runner.twist(int(lin[0, i]), int(ang[0, i])) if acting[i] else (0.0, 0.0) for i in range(env.R)]
-            steps.append(Step(*raw_inputs(env.world), commands, obs))
+            steps.append(Step(*raw_inputs(env.world), commands, obs, movers_of(env.world)))
             td["agents", "action", "linear"], td["agents", "action", "angular"] = lin, ang
             td = env.step(td)["next"]
             if td["done"].item():
@@ -81,15 +92,16 @@ def record(seed: int, episodes: int) -> list[list[Step]]:
     return out
 
 
-def check_runners(episodes: list[list[Step]], scan_fn) -> int:
-    """Every robot's runner, from the raw scan, the poses and the goals only, builds the env's
-    observation and commands what the policy commanded, on every step; returns steps checked."""
-    runners = [PolicyRunner(ACTOR, robot=i) for i in range(4)]
+def check_runners(episodes: list[list[Step]], scan_fn, actor: Path = ACTOR) -> int:
+    """Every robot's runner, from the raw scan, the poses, the goals and the movers' tracks
+    only, builds the env's observation and commands what the policy commanded, on every step;
+    returns steps checked."""
+    runners = [PolicyRunner(actor, robot=i) for i in range(4)]
     checked = 0
     for steps in episodes:
         for k, st in enumerate(steps):
             for i, r in enumerate(runners):
-                got = (r.reset if k == 0 else r.act)(scan_fn(st.ranges[i]), st.poses, st.goals)
+                got = (r.reset if k == 0 else r.act)(scan_fn(st.ranges[i]), st.poses, st.goals, movers=st.movers)
                 for name, value in st.observation.items():
                     np.testing.assert_allclose(r.last_observation[name].astype(np.float32), value[i].astype(np.float32),
                                                rtol=1e-4, atol=2e-3, err_msg=f"robot {i} step {k} {name}")
@@ -110,6 +122,30 @@ def test_runner_chooses_the_policys_actions_from_raw_lds01_scans_and_poses(episo
 
 def test_runner_reads_any_beam_count_and_angle_convention(episodes):
     assert check_runners(episodes[:1], half_degree_clockwise) > 20
+
+
+@pytest.fixture(scope="module")
+def mover_actor(tmp_path_factory) -> Path:
+    """A policy that reads two tracked movers (two smoke iterations on the full scene), as ONNX."""
+    from mrta.eval.export import export
+    from mrta.train.cli import main as train_main
+
+    root = tmp_path_factory.mktemp("movers")
+    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=m", "env.scenario=full",
+                       "env.overrides.observation.movers=2", "collector.total_frames=256"]) == 0
+    return export(root / "m" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
+
+
+def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor):
+    episodes = record(seed=3, episodes=3, actor=mover_actor)
+    seen = sum(int(st.observation["mover_mask"].sum()) for steps in episodes for st in steps)
+    assert check_runners(episodes, lambda r: lds01(r, 3.5), actor=mover_actor) > 20 and seen > 20
+    r = PolicyRunner(mover_actor, robot=0)
+    st = episodes[0][0]
+    with pytest.raises(ValueError, match="pass movers"):
+        r.reset(lds01(st.ranges[0], 3.5), st.poses, st.goals)
+    with pytest.raises(ValueError, match=r"movers must be \[n, 5\]"):
+        r.reset(lds01(st.ranges[0], 3.5), st.poses, st.goals, movers=np.zeros((2, 4)))
 
 
 def test_scan_conventions_map_to_the_simulators_readings():
@@ -185,7 +221,7 @@ def test_replay_bag_writes_the_policys_cmd_vel(tmp_path, episodes, kind):
         np.testing.assert_allclose(sent[f"/{ns}/cmd_vel"], expected, atol=1e-6, err_msg=ns)
 
 
-def test_replay_bag_bad_input_is_one_line(tmp_path, episodes):
+def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
     write_bag(tmp_path / "b", episodes[0][:3], ["tb3_0"])
     script = str(ROOT / "scripts" / "replay_bag.py")
     cases = [
@@ -194,6 +230,7 @@ def test_replay_bag_bad_input_is_one_line(tmp_path, episodes):
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o2'}", "robots=[tb3_5]"], "no topic /tb3_5/"),
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o3'}", "goals=[1, 2]"], "goals must be a list"),
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o4.bag'}"], "same kind of bag"),
+        ([f"bag={tmp_path / 'b'}", f"policy={mover_actor}", f"out={tmp_path / 'o5'}"], "tracked moving obstacles"),
     ]
     for args, match in cases:
         res = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)

@@ -214,29 +214,39 @@ def test_exported_actor_matches_the_torch_module(checkpoint, tmp_path, fmt):
     assert export_main([f"checkpoint={checkpoint}", f"format={fmt}", f"out={out}"]) == 2  # exists: not overwritten
 
 
-def test_set_goal_encoder_trains_exports_and_agrees_with_onnx(tmp_path):
+@pytest.mark.parametrize("option", ["set", "movers"])
+def test_model_options_train_export_and_agree_with_onnx(tmp_path, option):
+    """``model.goals=set`` (the set encoder) and ``observation.movers`` (two more inputs)."""
     import onnxruntime as ort
 
-    from mrta.eval.export import INPUT_NAMES, example_inputs, robot_actor
+    from mrta.eval.export import example_inputs, robot_actor
     from mrta.eval.export import main as export_main
     from mrta.models.policy import encoder_of
     from mrta.train.cli import main as train_main
     from mrta.train.evaluate import load_model
 
-    assert train_main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=att", "model.goals=set",
+    overrides = {"set": ["model.goals=set"], "movers": ["env.scenario=full", "env.overrides.observation.movers=2"]}
+    assert train_main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=opt", *overrides[option],
                        "collector.total_frames=256"]) == 0
-    ckpt, out = tmp_path / "att" / "checkpoints" / "last.pt", tmp_path / "att.onnx"
+    ckpt, out = tmp_path / "opt" / "checkpoints" / "last.pt", tmp_path / "opt.onnx"
     model, cfg, _ = load_model(ckpt)
-    assert cfg.model.goals == "set" and hasattr(encoder_of(model), "goal_tokens")
+    encoder = encoder_of(model)
+    if option == "set":
+        assert cfg.model.goals == "set" and hasattr(encoder, "goal_tokens")
+    else:
+        assert encoder.shapes.movers == 2 and encoder.input_names[-2:] == ["movers", "mover_mask"]
     assert export_main([f"checkpoint={ckpt}", "format=onnx", f"out={out}"]) == 0
     actor = robot_actor(model)
-    torch.manual_seed(0)
-    x = example_inputs(actor.encoder.shapes, (1,))
-    x = (torch.randn_like(x[0]), torch.randn_like(x[1]), *x[2:])
-    with torch.no_grad():
-        want = [t.numpy() for t in actor(*x)]
-    got = ort.InferenceSession(str(out)).run(None, {n: v.numpy() for n, v in zip(INPUT_NAMES, x, strict=True)})
-    assert [g.tolist() for g in got] == [w.tolist() for w in want]
+    session = ort.InferenceSession(str(out))
+    assert [i.name for i in session.get_inputs()] == actor.input_names
+    for seed in range(3):
+        torch.manual_seed(seed)
+        x = example_inputs(actor.encoder.shapes, (1,))
+        x = tuple(torch.randn_like(v) if v.is_floating_point() and i != 2 else v for i, v in enumerate(x))
+        with torch.no_grad():
+            want = [t.numpy() for t in actor(*x)]
+        got = session.run(None, {n: v.numpy() for n, v in zip(actor.input_names, x, strict=True)})
+        assert [g.tolist() for g in got] == [w.tolist() for w in want]
 
 
 def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
@@ -252,8 +262,7 @@ def test_exported_actor_agrees_with_the_deterministic_policy(checkpoint):
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         td = policy(td)
         obs = td["agents", "observation"]
-        lin, ang = actor(obs["goals"], obs["others"], obs["lidar"], obs["time"], obs["goal_mask"], obs["other_mask"],
-                         obs.get("goal_claimed", torch.zeros(obs["goal_mask"].shape)))
+        lin, ang = actor(*(obs.get(n, torch.zeros(obs["goal_mask"].shape)) for n in actor.input_names))
     assert torch.equal(lin, td["agents", "action", "linear"]) and torch.equal(ang, td["agents", "action", "angular"])
 
 

@@ -18,8 +18,10 @@ def test_registered_and_passes_the_gymnasium_checker():
 
 
 def test_pymunk_backend_passes_the_gymnasium_checker():
-    env = gymnasium.make(ENV_ID, scenario="full", sim={"backend": "pymunk"}, lidar={"beams": 36})
+    env = gymnasium.make(ENV_ID, scenario="full", sim={"backend": "pymunk"}, lidar={"beams": 36},
+                         observation={"movers": 2})
     check_env(env.unwrapped)
+    assert env.observation_space["movers"].shape == (4, 2, 4)
     obs, _ = env.reset(seed=1)
     obs, reward, *_ = env.step(env.action_space.sample())
     assert np.isfinite(reward)

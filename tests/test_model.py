@@ -145,13 +145,14 @@ def test_bfloat16_precision_keeps_float32_outputs_and_weights(setup):
 
 @pytest.mark.parametrize("goals", ["flat", "set"])
 @pytest.mark.parametrize("bins", [90, 45])
+@pytest.mark.parametrize("movers", [0, 2])
 @pytest.mark.parametrize("claimed", [True, False])
 @pytest.mark.parametrize("preset", ["default", "paper"])
-def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins, goals):
+def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins, goals, movers):
     from mrta.eval.export import example_inputs
     from mrta.models.policy import PRESETS, Encoder, WrapPad
 
-    shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=bins, claimed_flags=claimed)
+    shapes = ObservationShapes(history=3, goals=4, robots=4, lidar_bins=bins, claimed_flags=claimed, movers=movers)
     torch.manual_seed(0)
     enc = Encoder(shapes, PRESETS[preset], goals).eval()
     if goals == "set":  # the zero-initialised null token as after training
@@ -162,13 +163,14 @@ def test_encoder_for_inference_computes_the_same_function(preset, claimed, bins,
     x[4] = torch.rand(64, 4) < 0.7  # some goals and robots masked
     x[5] = torch.rand(64, 3) < 0.7
     if not claimed:
-        x = x[:6]
+        del x[6]  # goal_claimed: not an input of this encoder
     with torch.no_grad():
         want, got = enc(*x), fast(*x)
     assert torch.allclose(got, want, atol=1e-5, rtol=1e-4)
     convs = [m for m in fast.lidar if isinstance(m, torch.nn.Conv1d)]
     assert not torch.equal(convs[0].weight, enc.lidar[0].weight)  # the scale went into the weights
     assert fast.lidar_scale is None and fast.feature_scale is None and fast.time_scale is None
+    assert fast.mover_scale is None
     assert all(m.padding_mode == "zeros" and m.padding == (0,) for m in convs)  # no Pad(mode="wrap") in ONNX
     assert any(isinstance(m, WrapPad) for m in fast.lidar) == (enc.input_pad == 0)
     assert not any(isinstance(m, torch.nn.AdaptiveMaxPool1d) for m in fast.lidar)  # ONNX has none

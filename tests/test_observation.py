@@ -81,3 +81,44 @@ def test_hide_claimed_masks_a_claimed_goal_for_the_other_robots_only(hide):
     mask = nxt["agents", "observation", "goal_mask"][0]
     assert mask[0, :2].tolist() == [True, True]  # the owner still sees both
     assert mask[1, :2].tolist() == [not hide, True]
+
+
+def test_tracked_movers_are_the_nearest_in_reach_in_the_robots_frame():
+    from mrta.envs.observation import tracked_movers
+
+    # robot 0 at the origin facing +y; robot 1 inactive. Movers: 1 m ahead moving to the
+    # robot's right (+x in the world), 2 m to its right standing, 5 m away (surface beyond
+    # reach 3.5 m), and an inactive one on top of it.
+    robot_pos = torch.tensor([[[0.0, 0.0], [1.0, 1.0]]])
+    robot_yaw = torch.tensor([[math.pi / 2, 0.0]])
+    mov_pos = torch.tensor([[[2.0, 0.0], [0.0, 1.0], [5.0, 0.0], [0.1, 0.1]]])
+    mov_vel = torch.tensor([[[0.0, 0.0], [0.2, 0.0], [0.0, 0.0], [0.0, 0.0]]])
+    mov_r = torch.full((1, 4), 0.2)
+    mov_active = torch.tensor([[True, True, True, False]])
+    feats, mask = tracked_movers(robot_pos, robot_yaw, torch.tensor([[True, False]]), mov_pos, mov_vel, mov_r,
+                                 mov_active, k=3, reach=3.5)
+    assert feats.shape == (1, 2, 3, 4) and mask.tolist() == [[[True, True, False], [False, False, False]]]
+    torch.testing.assert_close(feats[0, 0, 0], torch.tensor([1.0, 0.0, 0.0, -0.2]), atol=1e-6, rtol=0)  # ahead, moving right
+    torch.testing.assert_close(feats[0, 0, 1], torch.tensor([0.0, -2.0, 0.0, 0.0]), atol=1e-6, rtol=0)  # to its right
+    assert feats[0, 0, 2].abs().max() == 0 and feats[0, 1].abs().max() == 0
+    # more tracks asked for than there are mover slots: the rest are padding
+    feats, mask = tracked_movers(robot_pos, robot_yaw, torch.tensor([[True, True]]), mov_pos[:, :1], mov_vel[:, :1],
+                                 mov_r[:, :1], mov_active[:, :1], k=2, reach=3.5)
+    assert feats.shape == (1, 2, 2, 4) and mask.tolist() == [[[True, False], [True, False]]]
+
+
+def test_env_observes_the_movers_it_simulates():
+    from mrta.envs import make_env
+
+    env = make_env("full", num_envs=4, **{"observation.movers": 2})
+    td = env.reset()
+    o, w = td["agents", "observation"], env.world
+    assert o["movers"].shape == (4, 4, 2, 4) and o["mover_mask"].shape == (4, 4, 2)
+    assert env.observation_spec["agents", "observation"].is_in(o)
+    # an observed mover's centre, back in the world frame, is one of the movers
+    b, r, k = o["mover_mask"].nonzero()[0].tolist()
+    x, y = o["movers"][b, r, k, :2]
+    c, s = w.robot_yaw[b, r].cos(), w.robot_yaw[b, r].sin()
+    centre = w.robot_pos[b, r] + torch.stack((c * x - s * y, s * x + c * y))
+    assert (w.mov_pos[b] - centre).norm(dim=-1).min() < 1e-5
+    assert "movers" not in make_env("full", num_envs=1).reset()["agents", "observation"].keys()

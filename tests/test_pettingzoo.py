@@ -14,6 +14,7 @@ from mrta.envs.pettingzoo import MultiRobotParallelEnv, parallel_env  # noqa: E4
 
 def test_passes_the_pettingzoo_parallel_api_test():
     parallel_api_test(parallel_env("full", **{"episode.t_max": 3.0}), num_cycles=100)
+    parallel_api_test(parallel_env("full", **{"episode.t_max": 3.0, "observation.movers": 2}), num_cycles=30)
 
 
 def test_agents_are_the_active_robots_and_observe_their_own_view():

@@ -46,6 +46,7 @@ observation:
   lidar_bins: null              # readings after min-pooling adjacent beams (null: one per beam)
   claimed_flags: true           # per-goal "claimed" flag (not in the paper)
   hide_claimed: false           # mask claimed goals out of the other robots' observations
+  movers: 0                     # nearest moving obstacles tracked per robot (centre, velocity; not in the paper); 0: none
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)
   occupied_goal: 0.0            # at a goal another robot holds (eq. 3)

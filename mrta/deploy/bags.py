@@ -133,6 +133,9 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
 
     robots = [""] if robots is None else list(robots)
     runners = [PolicyRunner(policy, robot=i) for i in range(len(robots))]
+    if runners[0].tracked:
+        raise ValueError(f"policy {policy}: reads tracked moving obstacles (observation.movers), which a bag of "
+                         "scans and odometry does not carry; replay a policy trained without them")
     period_ns = round(runners[0].dt * 1e9)
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
     odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}

@@ -4,11 +4,13 @@
     runner = PolicyRunner("pretrained/mrta_full_task_actor.onnx", robot=0)
     v, w = runner.reset(scan, poses, goals)     # at the episode start: its first command
     v, w = runner.act(scan, poses, goals)       # then every control period (0.1 s)
+    v, w = runner.act(scan, poses, goals, movers=tracks)  # a policy trained with observation.movers
 
 ``PolicyRunner`` builds exactly the observation the simulator gives the policy
 (``mrta.envs.observation``): distance and bearing to every goal for every robot, their time
 derivatives, the frame history, the lidar min-pooled to the policy's bins with its derivative,
-the time since the start, the goal masks and "claimed" flags. Goal claims are tracked from the
+the time since the start, the goal masks and "claimed" flags, and (for a policy trained with
+``observation.movers``) the nearest tracked moving obstacles in the robot's frame. Goal claims are tracked from the
 poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
 claims the nearest one and parks there); a parked robot gets ``(0, 0)``.
 
@@ -59,6 +61,8 @@ def read_scenario(session) -> dict[str, Any]:
 
 ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed")
 """The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export.INPUT_NAMES``)."""
+MOVER_INPUTS = ("movers", "mover_mask")
+"""The inputs of an actor trained with ``observation.movers``, after ``ACTOR_INPUTS``."""
 RECURRENT_INPUT = "recurrent_state"
 """The extra input of a recurrent actor (``model.memory: gru | lstm``); it returns the next one."""
 
@@ -79,9 +83,11 @@ def open_actor(path: str | Path):
     except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind exception types
         raise ValueError(f"policy {path}: not an ONNX model onnxruntime can load ({str(e).splitlines()[0][:200]})") from None
     names = tuple(i.name for i in session.get_inputs())
-    if names not in (ACTOR_INPUTS, (*ACTOR_INPUTS, RECURRENT_INPUT)):
+    known = [(*ACTOR_INPUTS, *m, *r) for m in ((), MOVER_INPUTS) for r in ((), (RECURRENT_INPUT,))]
+    if names not in known:
         raise ValueError(f"policy {path}: not an mrta actor (inputs {list(names)}, expected {list(ACTOR_INPUTS)}"
-                         f" and, for a recurrent policy, {RECURRENT_INPUT!r})")
+                         f", then {list(MOVER_INPUTS)} for a policy with tracked movers and {RECURRENT_INPUT!r}"
+                         " for a recurrent one)")
     return session
 
 
@@ -157,6 +163,9 @@ class PolicyRunner:
         self.state_shape = None if state is None else tuple(int(n) for n in state[-3:])
         """A recurrent actor's state per robot ``[S, 1, width]`` (None: feed-forward)."""
         self.state: np.ndarray | None = None
+        self.tracked = int(shapes["movers"][-2]) if "movers" in shapes else 0
+        """Tracked moving obstacles the policy reads (``observation.movers``; 0: none)."""
+        self.reach = float(lid["range_max"])
 
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -177,11 +186,35 @@ class PolicyRunner:
         d = gpos[None, :, :] - pos[:, None, :]  # [R, G, 2]
         return np.linalg.norm(d, axis=-1), wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - yaw[:, None])
 
+    def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """``[K, 4]`` features and ``[K]`` mask of the tracked movers ``[n, 5]`` (x, y, vx, vy,
+        radius in the poses' frame) as ``mrta.envs.observation.tracked_movers`` computes them."""
+        K = self.tracked
+        feat, mask = np.zeros((K, 4)), np.zeros(K, dtype=bool)
+        if K == 0:
+            return feat, mask
+        if movers is None:
+            raise ValueError(f"this policy reads {K} tracked moving obstacles (observation.movers): "
+                             "pass movers=[n, 5] (x, y, vx, vy, radius; n may be 0)")
+        tracks = np.asarray(movers, np.float64)
+        if tracks.ndim != 2 or tracks.shape[1] != 5:
+            raise ValueError(f"movers must be [n, 5] (x, y, vx, vy, radius), got shape {list(tracks.shape)}")
+        rel = tracks[:, :2] - pos[self.robot]
+        dist = np.linalg.norm(rel, axis=-1)
+        seen = np.flatnonzero(dist - tracks[:, 4] <= self.reach)
+        near = seen[np.argsort(dist[seen], kind="stable")][:K]
+        c, s = math.cos(yaw[self.robot]), math.sin(yaw[self.robot])
+        rot = np.array([[c, s], [-s, c]])  # world vectors into the robot's frame
+        feat[: len(near)] = np.concatenate((rel[near] @ rot.T, tracks[near, 2:4] @ rot.T), axis=-1)
+        mask[: len(near)] = True
+        return feat, mask
+
     # -- episode ------------------------------------------------------------------------------
-    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray) -> tuple[float, float]:
+    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, movers: np.ndarray | None = None) -> tuple[float, float]:
         """Start an episode (the history is filled with this first frame, derivatives 0) and
         return its first command, as ``act``."""
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
+        self.mover_obs = self._movers(pos, yaw, movers)
         dist, bearing = self._polar(pos, yaw, gpos)
         valid = ract[:, None] & gact[None, :]
         self.owner = np.full(self.G, -1)
@@ -211,17 +244,21 @@ class PolicyRunner:
             self.owner[g] = winner
             self.done[winner] = True
 
-    def act(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, t: float | None = None) -> tuple[float, float]:
+    def act(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, t: float | None = None,
+            movers: np.ndarray | None = None) -> tuple[float, float]:
         """The command after the previous one ran for a control period: ``(linear m/s, angular
         rad/s)``. ``poses`` ``[n, 3]`` (x, y, yaw) of the team in a common frame, this robot at
         slot ``robot``; ``goals`` ``[m, 2]``; ``t`` seconds since the episode started (by
-        default control periods counted since ``reset``)."""
+        default control periods counted since ``reset``); ``movers`` ``[n, 5]`` the tracked
+        moving obstacles (x, y, vx, vy, radius in the poses' frame), required by a policy
+        trained with ``observation.movers`` and ignored by others."""
         if self.last_observation is None:
             raise RuntimeError("call reset() at the episode start before act()")
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
         if not (np.array_equal(ract, self.ract) and np.array_equal(gact, self.gact)):
             raise ValueError("the number of robots and goals is fixed for an episode: call reset() to change it")
         self.steps += 1
+        self.mover_obs = self._movers(pos, yaw, movers)
         dist, bearing = self._polar(pos, yaw, gpos)
         self._claim(dist)
         valid = ract[:, None] & gact[None, :]
@@ -259,10 +296,12 @@ class PolicyRunner:
             "goal_mask": goal_mask,
             "other_mask": other_mask,
             "goal_claimed": ((self.owner >= 0) & goal_mask).astype(np.float32),
+            "movers": self.mover_obs[0].astype(np.float32),
+            "mover_mask": self.mover_obs[1],
         }
 
     def _policy(self, obs: dict[str, np.ndarray]) -> tuple[int, int]:
-        feeds = {name: obs[name][None] for name in ACTOR_INPUTS}
+        feeds = {name: obs[name][None] for name in (*ACTOR_INPUTS, *(MOVER_INPUTS if self.tracked else ()))}
         if self.state is None:
             lin, ang = self.session.run(None, feeds)
         else:  # the state moves on with every command the policy gives

@@ -36,7 +36,6 @@ from mrta.models.policy import (
     recurrent_core_of,
 )
 
-
 INPUT_NAMES = ["goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed"]
 """The inputs every exported actor takes first."""
 MOVER_INPUTS = ["movers", "mover_mask"]
