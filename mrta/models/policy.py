@@ -278,7 +278,7 @@ class Encoder(nn.Module):
         """Run the encoder and trunk under ``torch.autocast`` in this dtype (``set_precision``);
         the output is float32 either way, so the heads and the loss stay in float32."""
 
-    def forward(self, *observation: Tensor | None) -> Tensor:
+    def forward(self, *observation: Tensor) -> Tensor:
         """The hidden vector of the observation entries ``input_names``, in that order."""
         named = dict(zip(self.input_names, observation, strict=True))
         if self.autocast_dtype is None:
