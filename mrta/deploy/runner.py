@@ -60,7 +60,7 @@ def read_scenario(session) -> dict[str, Any]:
 
 
 ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed")
-"""The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export.INPUT_NAMES``)."""
+"""The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export`` reads them here)."""
 MOVER_INPUTS = ("movers", "mover_mask")
 """The inputs of an actor trained with ``observation.movers``, after ``ACTOR_INPUTS``."""
 RECURRENT_INPUT = "recurrent_state"

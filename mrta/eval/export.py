@@ -25,6 +25,10 @@ import torch
 from torch import Tensor, nn
 
 from mrta.config import ConfigError, build, cli_args
+from mrta.deploy.runner import (
+    ACTOR_INPUTS as INPUT_NAMES,  # the input names: one definition, the runner's
+)
+from mrta.deploy.runner import MOVER_INPUTS, RECURRENT_INPUT
 from mrta.envs.actions import ACTION_BINS
 from mrta.models.memory import cell_step
 from mrta.models.policy import (
@@ -36,17 +40,12 @@ from mrta.models.policy import (
     recurrent_core_of,
 )
 
-INPUT_NAMES = ["goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed"]
-"""The inputs every exported actor takes first."""
-MOVER_INPUTS = ["movers", "mover_mask"]
-"""Then these, for a model trained with ``observation.movers``."""
-RECURRENT_INPUT = "recurrent_state"
-"""Then this, for a recurrent model."""
 OUTPUT_NAMES = ["linear_bin", "angular_bin"]
 
 
 def input_names(shapes: ObservationShapes, recurrent: bool) -> list[str]:
-    """The inputs of the exported actor of a model with these observation shapes, in order."""
+    """The inputs of the exported actor of a model with these observation shapes, in order:
+    ``INPUT_NAMES``, then ``MOVER_INPUTS`` (``observation.movers``), then ``RECURRENT_INPUT``."""
     return [*INPUT_NAMES, *(MOVER_INPUTS if shapes.movers else []), *([RECURRENT_INPUT] if recurrent else [])]
 
 
