@@ -5,8 +5,11 @@ rclpy, sensor_msgs, nav_msgs and geometry_msgs; pip cannot install them).
         --robot 0 --team tb3_0 tb3_1 tb3_2 tb3_3
 
 Subscribes to this robot's ``/<ns>/scan``, every team-mate's ``/<ns>/odom`` (poses in one shared
-frame) and ``/goals`` (``geometry_msgs/PoseArray``); every control period (0.1 s) it publishes
-``/<ns>/cmd_vel``. All logic lives in ``mrta.deploy`` (``PolicyRunner``, ``yaw_of``), which the
+frame) and ``/goals`` (``geometry_msgs/PoseArray``), and, for a policy trained with
+``observation.movers``, the moving obstacles' tracks on ``/<ns>/tracked_obstacles`` (``--tracks``;
+``obstacle_detector/Obstacles`` from the obstacle_detector package's tracker, with its
+``frame_id`` the poses' frame); every control period (0.1 s) it publishes ``/<ns>/cmd_vel``.
+All logic lives in ``mrta.deploy`` (``PolicyRunner``, ``yaw_of``, ``tracks_of``), which the
 tests cover; this file only moves messages. The first command after ``/goals`` arrives starts
 the episode (``PolicyRunner.reset``); a new ``/goals`` message starts a new one.
 """
@@ -23,18 +26,23 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan as LaserScanMsg
 
 from mrta.deploy import LaserScan, PolicyRunner
-from mrta.deploy.bags import topic, yaw_of
+from mrta.deploy.bags import topic, tracks_of, yaw_of
 
 
 class PolicyNode(Node):
-    def __init__(self, policy: str, robot: int, team: list[str]) -> None:
+    def __init__(self, policy: str, robot: int, team: list[str], tracks: str) -> None:
         super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
         self.runner = PolicyRunner(policy, robot=robot)
         self.robot, self.team = robot, team
         self.scan: LaserScan | None = None
         self.poses = np.full((len(team), 3), np.nan)
         self.goals: np.ndarray | None = None
+        self.movers: np.ndarray | None = None if self.runner.tracked else np.zeros((0, 5))
         self.started = False
+        if self.runner.tracked:  # the message package is needed only by a policy that reads tracks
+            from obstacle_detector.msg import Obstacles
+
+            self.create_subscription(Obstacles, topic(team[robot], tracks), self.on_tracks, 10)
         self.create_subscription(LaserScanMsg, topic(team[robot], "scan"), self.on_scan, 10)
         for i, ns in enumerate(team):
             self.create_subscription(Odometry, topic(ns, "odom"), lambda m, i=i: self.on_odom(i, m), 10)
@@ -49,15 +57,18 @@ class PolicyNode(Node):
         p = m.pose.pose
         self.poses[i] = (p.position.x, p.position.y, yaw_of(p.orientation))
 
+    def on_tracks(self, m) -> None:
+        self.movers = tracks_of(m)
+
     def on_goals(self, m: PoseArray) -> None:
         self.goals = np.array([[p.position.x, p.position.y] for p in m.poses])
         self.started = False
 
     def on_tick(self) -> None:
-        if self.scan is None or self.goals is None or np.isnan(self.poses).any():
+        if self.scan is None or self.goals is None or self.movers is None or np.isnan(self.poses).any():
             return
         step = self.runner.act if self.started else self.runner.reset
-        v, w = step(self.scan, self.poses, self.goals)
+        v, w = step(self.scan, self.poses, self.goals, movers=self.movers)
         self.started = True
         msg = Twist()
         msg.linear.x, msg.angular.z = v, w
@@ -69,9 +80,12 @@ def main() -> None:
     p.add_argument("--policy", required=True, help="exported ONNX actor (scripts/export.py format=onnx)")
     p.add_argument("--robot", type=int, default=0, help="this robot's slot in --team")
     p.add_argument("--team", nargs="+", default=[""], help="robot namespaces in slot order")
+    p.add_argument("--tracks", default="tracked_obstacles",
+                   help="moving-obstacle tracks (obstacle_detector/Obstacles) under this robot's namespace, or an "
+                        "absolute topic; read only by a policy trained with observation.movers")
     a = p.parse_args()
     rclpy.init()
-    node = PolicyNode(a.policy, a.robot, a.team)
+    node = PolicyNode(a.policy, a.robot, a.team, a.tracks)
     try:
         rclpy.spin(node)
     finally:

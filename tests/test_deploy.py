@@ -136,12 +136,16 @@ def mover_actor(tmp_path_factory) -> Path:
     return export(root / "m" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
 
 
-def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor):
-    episodes = record(seed=3, episodes=3, actor=mover_actor)
-    seen = sum(int(st.observation["mover_mask"].sum()) for steps in episodes for st in steps)
-    assert check_runners(episodes, lambda r: lds01(r, 3.5), actor=mover_actor) > 20 and seen > 20
+@pytest.fixture(scope="module")
+def mover_episodes(mover_actor):
+    return record(seed=3, episodes=3, actor=mover_actor)
+
+
+def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor, mover_episodes):
+    seen = sum(int(st.observation["mover_mask"].sum()) for steps in mover_episodes for st in steps)
+    assert check_runners(mover_episodes, lambda r: lds01(r, 3.5), actor=mover_actor) > 20 and seen > 20
     r = PolicyRunner(mover_actor, robot=0)
-    st = episodes[0][0]
+    st = mover_episodes[0][0]
     with pytest.raises(ValueError, match="pass movers"):
         r.reset(lds01(st.ranges[0], 3.5), st.poses, st.goals)
     with pytest.raises(ValueError, match=r"movers must be \[n, 5\]"):
@@ -165,7 +169,8 @@ def test_runner_needs_no_torch():
             "scan = LaserScan(np.zeros(360), 0.0, np.pi / 180, 0.12, 3.5)\n"
             "poses = np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 1.0], [3.0, 1.0, 0.0], [4.0, 4.0, 3.0]])\n"
             "goals = np.array([[4.0, 1.0], [1.0, 4.0], [2.5, 2.5], [0.5, 0.5]])\n"
-            "r.reset(scan, poses, goals); v, w = r.act(scan, poses, goals)\n"
+            "tracks = np.array([[2.0, 3.0, 0.1, 0.0, 0.2]])  # x, y, vx, vy, radius (ignored without movers)\n"
+            "r.reset(scan, poses, goals, movers=tracks); v, w = r.act(scan, poses, goals, movers=tracks)\n"
             "assert 0.0 <= v <= 0.26 and abs(w) <= 1.82, (v, w)\nprint('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
@@ -173,18 +178,21 @@ def test_runner_needs_no_torch():
 
 def test_bad_inputs_are_named():
     r = PolicyRunner(ACTOR, robot=0)
-    scan = LaserScan(np.zeros(360), 0.0, math.pi / 180, 0.12, 3.5)
+    scan, none = LaserScan(np.zeros(360), 0.0, math.pi / 180, 0.12, 3.5), np.zeros((0, 5))
     with pytest.raises(RuntimeError, match="reset"):
-        r.act(scan, np.zeros((4, 3)), np.ones((4, 2)))
+        r.act(scan, np.zeros((4, 3)), np.ones((4, 2)), movers=none)
     with pytest.raises(ValueError, match="poses must hold 1 to 4"):
-        r.reset(scan, np.zeros((5, 3)), np.ones((4, 2)))
+        r.reset(scan, np.zeros((5, 3)), np.ones((4, 2)), movers=none)
     with pytest.raises(ValueError, match="goals must hold 1 to 4"):
-        r.reset(scan, np.zeros((4, 3)), np.ones((0, 2)))
+        r.reset(scan, np.zeros((4, 3)), np.ones((0, 2)), movers=none)
     with pytest.raises(ValueError, match="angle_increment"):
-        r.reset(LaserScan(np.zeros(360), 0.0, 0.0, 0.12, 3.5), np.zeros((4, 3)), np.ones((4, 2)))
+        r.reset(LaserScan(np.zeros(360), 0.0, 0.0, 0.12, 3.5), np.zeros((4, 3)), np.ones((4, 2)), movers=none)
 
 
-def write_bag(path: Path, steps: list[Step], robots: list[str], t0_ns: int = 1_700_000_000 * 10**9) -> None:
+def write_bag(path: Path, steps: list[Step], robots: list[str], t0_ns: int = 1_700_000_000 * 10**9,
+              tracks: bool = True) -> None:
+    """Each step as the robots would record it: scans, odometry and (``tracks``) every robot's
+    tracker output ``/<ns>/tracked_obstacles`` (the active movers)."""
     from mrta.deploy.bags import BagWriter
 
     with BagWriter(path) as bag:
@@ -194,20 +202,26 @@ def write_bag(path: Path, steps: list[Step], robots: list[str], t0_ns: int = 1_7
             for i, ns in enumerate(robots):
                 bag.scan(f"/{ns}/scan", stamp, lds01(st.ranges[i], 3.5))
                 bag.odom(f"/{ns}/odom", stamp, *st.poses[i])
+                if tracks:
+                    bag.tracks(f"/{ns}/tracked_obstacles", stamp, st.movers)
 
 
-@pytest.mark.parametrize("kind", ["ros2", "ros1"])
-def test_replay_bag_writes_the_policys_cmd_vel(tmp_path, episodes, kind):
+@pytest.mark.parametrize(("policy", "kind"), [("shipped", "ros2"), ("shipped", "ros1"), ("movers", "ros2"),
+                                              ("movers", "ros1")])
+def test_replay_bag_writes_the_policys_cmd_vel(request, tmp_path, policy, kind):
     """A bag recorded from a simulator episode: the replayed /tb3_i/cmd_vel are the commands the
-    policy gave in the simulator, step by step."""
+    policy gave in the simulator, step by step (a policy with tracked movers reads them from the
+    bag's obstacle_detector/Obstacles)."""
     pytest.importorskip("rosbags")
     from rosbags.highlevel import AnyReader
 
+    actor, steps = ((ACTOR, request.getfixturevalue("episodes")[0]) if policy == "shipped" else
+                    (request.getfixturevalue("mover_actor"), request.getfixturevalue("mover_episodes")[0][:200]))
     robots = [f"tb3_{i}" for i in range(4)]
     suffix = ".bag" if kind == "ros1" else ""
     bag, out = tmp_path / f"episode{suffix}", tmp_path / f"commands{suffix}"
-    write_bag(bag, episodes[0], robots)
-    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay_bag.py"), f"bag={bag}", f"policy={ACTOR}",
+    write_bag(bag, steps, robots)
+    res = subprocess.run([sys.executable, str(ROOT / "scripts" / "replay_bag.py"), f"bag={bag}", f"policy={actor}",
                           f"out={out}", f"robots=[{','.join(robots)}]"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     sent: dict[str, list] = {f"/{ns}/cmd_vel": [] for ns in robots}
@@ -216,13 +230,14 @@ def test_replay_bag_writes_the_policys_cmd_vel(tmp_path, episodes, kind):
             msg = reader.deserialize(raw, conn.msgtype)
             sent[conn.topic].append((msg.linear.x, msg.angular.z))
     for i, ns in enumerate(robots):
-        expected = [st.commands[i] for st in episodes[0]]
+        expected = [st.commands[i] for st in steps]
         assert len(sent[f"/{ns}/cmd_vel"]) == len(expected)
         np.testing.assert_allclose(sent[f"/{ns}/cmd_vel"], expected, atol=1e-6, err_msg=ns)
 
 
 def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
     write_bag(tmp_path / "b", episodes[0][:3], ["tb3_0"])
+    write_bag(tmp_path / "untracked", episodes[0][:3], ["tb3_0"], tracks=False)
     script = str(ROOT / "scripts" / "replay_bag.py")
     cases = [
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'b'}"], "exists"),
@@ -230,7 +245,10 @@ def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o2'}", "robots=[tb3_5]"], "no topic /tb3_5/"),
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o3'}", "goals=[1, 2]"], "goals must be a list"),
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o4.bag'}"], "same kind of bag"),
-        ([f"bag={tmp_path / 'b'}", f"policy={mover_actor}", f"out={tmp_path / 'o5'}"], "tracked moving obstacles"),
+        ([f"bag={tmp_path / 'untracked'}", f"policy={mover_actor}", f"out={tmp_path / 'o5'}", "robots=[tb3_0]"],
+         "no topic /tb3_0/tracked_obstacles: the policy reads tracked moving obstacles"),
+        ([f"bag={tmp_path / 'b'}", f"policy={mover_actor}", f"out={tmp_path / 'o6'}", "robots=[tb3_0]", "tracks=/"],
+         "tracks must name a topic"),
     ]
     for args, match in cases:
         res = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)

@@ -3,9 +3,12 @@
 ``replay(bag, policy, out)`` reads every robot's ``<ns>/scan`` (``sensor_msgs/LaserScan``) and
 ``<ns>/odom`` (``nav_msgs/Odometry``, poses in one frame shared by the team, e.g. from a
 localisation node), the goals from ``/goals`` (``geometry_msgs/PoseArray``, its first message)
-or the ``goals`` argument, and runs one ``PolicyRunner`` per robot every control period from
-the first scan on; it writes the commands as ``<ns>/cmd_vel`` (``geometry_msgs/Twist``) into a
-new bag of the same kind (a ``.bag`` file for ROS 1, a directory for ROS 2).
+or the ``goals`` argument, and, for a policy trained with ``observation.movers``, the moving
+obstacles' tracks from ``<ns>/tracked_obstacles`` (``obstacle_detector/Obstacles``, the message
+of the ``obstacle_detector`` package's lidar tracker, in the odometry frame); it runs one
+``PolicyRunner`` per robot every control period from the first scan on and writes the commands
+as ``<ns>/cmd_vel`` (``geometry_msgs/Twist``) into a new bag of the same kind (a ``.bag`` file
+for ROS 1, a directory for ROS 2).
 
 ``BagWriter`` writes these message types from numpy values (the tests record simulator
 episodes with it). numpy, onnxruntime and rosbags only.
@@ -24,6 +27,17 @@ from mrta.deploy.runner import LaserScan, PolicyRunner, open_actor
 
 SCAN, ODOM, TWIST, POSES = ("sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist",
                             "geometry_msgs/msg/PoseArray")
+TRACKS = "obstacle_detector/msg/Obstacles"
+TRACK_TYPES = {
+    "obstacle_detector/msg/CircleObstacle": "geometry_msgs/Point center\ngeometry_msgs/Vector3 velocity\n"
+                                            "float64 radius\nfloat64 true_radius\n",
+    "obstacle_detector/msg/SegmentObstacle": "geometry_msgs/Point first_point\ngeometry_msgs/Point last_point\n",
+    TRACKS: "std_msgs/Header header\nobstacle_detector/SegmentObstacle[] segments\n"
+            "obstacle_detector/CircleObstacle[] circles\n",
+}
+"""The message definitions of github.com/tysik/obstacle_detector (its tracker node publishes
+``tracked_obstacles``), registered with rosbags so that bags which do not embed them read and
+write without the ROS package."""
 
 
 def is_ros1(path: str | Path) -> bool:
@@ -32,19 +46,43 @@ def is_ros1(path: str | Path) -> bool:
 
 
 def topic(ns: str, name: str) -> str:
+    """``name`` in the namespace ``ns``; an absolute ``name`` (``/...``) is shared by the team."""
+    if name.startswith("/"):
+        return name
     return f"/{ns.strip('/')}/{name}" if ns.strip("/") else f"/{name}"
+
+
+def typestore(ros1: bool):
+    """rosbags' ROS 1 (Noetic) or ROS 2 (Humble) types, with ``TRACK_TYPES``."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types: dict = {}
+    for name, text in TRACK_TYPES.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def tracks_of(msg) -> np.ndarray:
+    """``[n, 5]`` (x, y, vx, vy, radius) of the circles of an ``obstacle_detector/Obstacles``
+    message, as ``PolicyRunner.act(movers=)`` takes them; the radius is ``true_radius`` (the
+    measured one, without the tracker's safety margin)."""
+    circles = getattr(msg, "circles", None)
+    if circles is None:
+        raise ValueError(f"tracks: a {type(msg).__name__} message has no circles (expected {TRACKS})")
+    return np.array([(c.center.x, c.center.y, c.velocity.x, c.velocity.y, c.true_radius) for c in circles],
+                    np.float64).reshape(-1, 5)
 
 
 class BagWriter:
     """A new bag at ``path`` (refused if it exists) with typed writes from numpy values."""
 
     def __init__(self, path: str | Path) -> None:
-        from rosbags.typesys import Stores, get_typestore
-
         self.path, self.ros1 = Path(path), is_ros1(path)
         if self.path.exists():
             raise FileExistsError(f"{self.path} exists: choose another output")
-        self.store = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
+        self.store = typestore(self.ros1)
         if self.ros1:
             from rosbags.rosbag1 import Writer
             self.writer = Writer(self.path)
@@ -106,6 +144,14 @@ class BagWriter:
         poses = [self._pose(x, y, 0.0) for x, y in np.asarray(goals, np.float64).reshape(-1, 2)]
         self.write(name, POSES, stamp_ns, self._t(POSES)(header=self._header(stamp_ns, frame), poses=poses))
 
+    def tracks(self, name: str, stamp_ns: int, tracks: np.ndarray, frame: str = "map") -> None:
+        """``[n, 5]`` (x, y, vx, vy, radius) as an ``obstacle_detector/Obstacles`` message of circles."""
+        Point, Circle = self._t("geometry_msgs/msg/Point"), self._t("obstacle_detector/msg/CircleObstacle")
+        circles = [Circle(center=Point(x=float(x), y=float(y), z=0.0), velocity=self._vec(vx, vy, 0.0), radius=float(r),
+                          true_radius=float(r)) for x, y, vx, vy, r in np.asarray(tracks, np.float64).reshape(-1, 5)]
+        self.write(name, TRACKS, stamp_ns, self._t(TRACKS)(header=self._header(stamp_ns, frame), segments=[],
+                                                           circles=circles))
+
 
 def yaw_of(q) -> float:
     """Heading of a ``geometry_msgs/Quaternion`` (rotation about z)."""
@@ -121,24 +167,29 @@ class Replayed:
 
 
 def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list[str] | None = None,
-           goals: np.ndarray | None = None) -> Replayed:
+           goals: np.ndarray | None = None, tracks: str = "tracked_obstacles") -> Replayed:
     """Run the policy over a recorded bag and write its commands to the new bag ``out``.
 
     ``robots``: the namespaces in slot order (``None``: ``[""]``, the topics ``/scan`` and
-    ``/odom`` of one robot). A control step runs every ``episode.control_period`` from the
-    first scan of the first robot once every robot has a scan and a pose; each robot uses its
-    latest scan and every robot's latest pose at that time.
+    ``/odom`` of one robot). ``tracks``: the topic of each robot's moving-obstacle tracks
+    (``obstacle_detector/Obstacles`` in the odometry frame) under its namespace, or one shared
+    by the team if absolute (``/...``); read only for a policy trained with ``observation.movers``.
+    A control step runs every ``episode.control_period`` from the first scan of the first robot
+    once every robot has a scan, a pose (and tracks); each robot uses its latest scan (and
+    tracks) and every robot's latest pose at that time.
     """
     from rosbags.highlevel import AnyReader
 
     robots = [""] if robots is None else list(robots)
     runners = [PolicyRunner(policy, robot=i) for i in range(len(robots))]
-    if runners[0].tracked:
-        raise ValueError(f"policy {policy}: reads tracked moving obstacles (observation.movers), which a bag of "
-                         "scans and odometry does not carry; replay a policy trained without them")
     period_ns = round(runners[0].dt * 1e9)
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
     odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}
+    track_topics: dict[str, list[int]] = {}
+    if runners[0].tracked:
+        for i, ns in enumerate(robots):
+            track_topics.setdefault(topic(ns, tracks), []).append(i)
+    seen_tracks: list[np.ndarray | None] = [None] * len(robots) if track_topics else [np.zeros((0, 5))] * len(robots)
     scans: list[LaserScan | None] = [None] * len(robots)
     poses = np.full((len(robots), 3), np.nan)
     goal_xy = None if goals is None else np.asarray(goals, np.float64).reshape(-1, 2)
@@ -147,30 +198,36 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
     path = Path(bag)
     if not path.exists():
         raise FileNotFoundError(f"bag {path}: no such file or directory")
+    store = typestore(is_ros1(path))
     try:
-        with AnyReader([path]):
+        with AnyReader([path], default_typestore=store):
             pass
     except Exception as e:  # noqa: BLE001 - rosbags' reader errors share no base class
         raise ValueError(f"bag {path}: not a readable ROS 1 or ROS 2 bag ({str(e).splitlines()[0][:200]})") from None
-    with AnyReader([path]) as reader, BagWriter(out) as writer:
-        wanted = set(scan_topics) | set(odom_topics) | {"/goals"}
+    with AnyReader([path], default_typestore=store) as reader, BagWriter(out) as writer:
+        wanted = set(scan_topics) | set(odom_topics) | set(track_topics) | {"/goals"}
         found = {c.topic for c in reader.connections}
         missing = sorted((set(scan_topics) | set(odom_topics)) - found)
         if missing:
             raise ValueError(f"bag {path} has no topic {missing[0]} (topics: {sorted(found)})")
+        missing = sorted(set(track_topics) - found)
+        if missing:
+            raise ValueError(f"bag {path} has no topic {missing[0]}: the policy reads tracked moving obstacles "
+                             f"(observation.movers); record a tracker's {TRACKS} there or pass tracks=TOPIC")
         if goal_xy is None and "/goals" not in found:
             raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
         conns = [c for c in reader.connections if c.topic in wanted]
 
         def ready() -> bool:
             """Every robot has a scan and a pose, and the goals are known."""
-            return goal_xy is not None and all(s is not None for s in scans) and not np.isnan(poses).any()
+            return (goal_xy is not None and all(s is not None for s in scans) and not np.isnan(poses).any()
+                    and all(t is not None for t in seen_tracks))
 
         def tick(stamp: int) -> None:
             nonlocal steps
             for i, (ns, runner) in enumerate(zip(robots, runners, strict=True)):
                 step = runner.reset if steps == 0 else runner.act
-                v, w = step(scans[i], poses, goal_xy)
+                v, w = step(scans[i], poses, goal_xy, movers=seen_tracks[i])
                 writer.twist(topic(ns, "cmd_vel"), stamp, v, w)
                 commands[ns] += 1
             steps += 1
@@ -183,6 +240,9 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
             if conn.topic == "/goals":
                 if goal_xy is None:
                     goal_xy = np.array([[p.position.x, p.position.y] for p in msg.poses])
+            elif conn.topic in track_topics:
+                for i in track_topics[conn.topic]:
+                    seen_tracks[i] = tracks_of(msg)
             elif conn.topic in scan_topics:
                 scans[scan_topics[conn.topic]] = LaserScan(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
                                                            msg.range_min, msg.range_max)
@@ -209,10 +269,14 @@ class ReplayConfig:
     the default ``[""]`` is one robot on ``/scan`` and ``/odom``."""
     goals: Any = None
     """``[[x, y], ...]`` in the odometry frame; default: the first ``/goals`` PoseArray of the bag."""
+    tracks: str = "tracked_obstacles"
+    """Each robot's moving-obstacle tracks (``obstacle_detector/Obstacles``, odometry frame) under its
+    namespace, or a topic shared by the team if absolute (``/tracks``); read only by a policy
+    trained with ``observation.movers``."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]]``"""
+    """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]] [tracks=TOPIC]``"""
     import sys
 
     from mrta.config import ConfigError, build, cli_args, parse_overrides
@@ -235,7 +299,9 @@ def main(argv: list[str] | None = None) -> int:
             goals = np.asarray(cfg.goals, dtype=np.float64) if isinstance(cfg.goals, list) else None
             if goals is None or goals.ndim != 2 or goals.shape[1] != 2 or len(goals) == 0:
                 raise ConfigError(f"goals must be a list of [x, y] pairs, got {cfg.goals!r}")
-        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals)
+        if not cfg.tracks.strip("/"):
+            raise ConfigError(f"tracks must name a topic, got {cfg.tracks!r}")
+        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks)
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2
