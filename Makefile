@@ -44,7 +44,7 @@ train: $(STAMP)
 reproduce: $(STAMP)
 	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=reproduce curriculum=default \
 		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
-		checkpoint.keep_last=40 eval.every_frames=2000000; test $$? -eq 0 -o $$? -eq 124
+		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
 
 clean:
 	rm -rf $(VENV) .pytest_cache

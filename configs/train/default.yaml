@@ -13,7 +13,6 @@ env:
       max_reverse_speed: 0.0  # linear bins 0 .. 0.26 m/s, forward only (a TurtleBot3 drives forward)
     observation:
       lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
-      movers: 2               # the 2 nearest moving obstacles' tracks (centre, velocity): fewer mover strikes
     reward:
       terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
         assigned_progress: {weight: 1.0}         # 10 x metres gained towards the goal the team's matching assigns
