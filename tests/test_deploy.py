@@ -254,3 +254,22 @@ def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
         res = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
         assert res.returncode == 2 and match in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)
         assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_replay_reads_one_tracks_topic_shared_by_the_team(tmp_path, mover_actor, mover_episodes):
+    """``tracks=/TOPIC``: every robot's runner reads the same absolute topic."""
+    from mrta.deploy.bags import BagWriter, replay
+
+    steps, robots = mover_episodes[0][:40], [f"tb3_{i}" for i in range(4)]
+    with BagWriter(tmp_path / "shared") as bag:
+        bag.goals("/goals", 0, steps[0].goals)
+        for k, st in enumerate(steps):
+            for i, ns in enumerate(robots):
+                bag.scan(f"/{ns}/scan", k * 100_000_000, lds01(st.ranges[i], 3.5))
+                bag.odom(f"/{ns}/odom", k * 100_000_000, *st.poses[i])
+            bag.tracks("/tracks", k * 100_000_000, st.movers)
+    done = replay(tmp_path / "shared", mover_actor, tmp_path / "out", robots=robots, tracks="/tracks")
+    assert done.steps == len(steps)
+    with pytest.raises(ValueError, match="no topic /tb3_0/tracked_obstacles"):
+        replay(tmp_path / "shared", mover_actor, tmp_path / "out2", robots=robots)
+    assert not (tmp_path / "out2").exists()  # refused before any output is written

@@ -200,22 +200,21 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
         raise FileNotFoundError(f"bag {path}: no such file or directory")
     store = typestore(is_ros1(path))
     try:
-        with AnyReader([path], default_typestore=store):
-            pass
+        with AnyReader([path], default_typestore=store) as reader:
+            found = {c.topic for c in reader.connections}
     except Exception as e:  # noqa: BLE001 - rosbags' reader errors share no base class
         raise ValueError(f"bag {path}: not a readable ROS 1 or ROS 2 bag ({str(e).splitlines()[0][:200]})") from None
+    missing = sorted((set(scan_topics) | set(odom_topics)) - found)  # checked before ``out`` is created
+    if missing:
+        raise ValueError(f"bag {path} has no topic {missing[0]} (topics: {sorted(found)})")
+    missing = sorted(set(track_topics) - found)
+    if missing:
+        raise ValueError(f"bag {path} has no topic {missing[0]}: the policy reads tracked moving obstacles "
+                         f"(observation.movers); record a tracker's {TRACKS} there or pass tracks=TOPIC")
+    if goal_xy is None and "/goals" not in found:
+        raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
     with AnyReader([path], default_typestore=store) as reader, BagWriter(out) as writer:
         wanted = set(scan_topics) | set(odom_topics) | set(track_topics) | {"/goals"}
-        found = {c.topic for c in reader.connections}
-        missing = sorted((set(scan_topics) | set(odom_topics)) - found)
-        if missing:
-            raise ValueError(f"bag {path} has no topic {missing[0]} (topics: {sorted(found)})")
-        missing = sorted(set(track_topics) - found)
-        if missing:
-            raise ValueError(f"bag {path} has no topic {missing[0]}: the policy reads tracked moving obstacles "
-                             f"(observation.movers); record a tracker's {TRACKS} there or pass tracks=TOPIC")
-        if goal_xy is None and "/goals" not in found:
-            raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
         conns = [c for c in reader.connections if c.topic in wanted]
 
         def ready() -> bool:
