@@ -9,7 +9,8 @@ frame) and ``/goals`` (``geometry_msgs/PoseArray``), and, for a policy trained w
 ``observation.movers``, the moving obstacles' tracks on ``/<ns>/tracked_obstacles`` (``--tracks``;
 ``obstacle_detector/Obstacles`` from the obstacle_detector package's tracker, with its
 ``frame_id`` the poses' frame); every control period (0.1 s) it publishes ``/<ns>/cmd_vel``.
-All logic lives in ``mrta.deploy`` (``PolicyRunner``, ``yaw_of``, ``tracks_of``), which the
+All logic lives in ``mrta.deploy`` (``PolicyRunner`` and the message readers ``scan_of``,
+``pose_of``, ``goals_of``, ``tracks_of``), which the
 tests cover; this file only moves messages. The first command after ``/goals`` arrives starts
 the episode (``PolicyRunner.reset``); a new ``/goals`` message starts a new one.
 """
@@ -26,7 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import LaserScan as LaserScanMsg
 
 from mrta.deploy import LaserScan, PolicyRunner
-from mrta.deploy.bags import topic, tracks_of, yaw_of
+from mrta.deploy.bags import goals_of, pose_of, scan_of, topic, tracks_of
 
 
 class PolicyNode(Node):
@@ -51,17 +52,16 @@ class PolicyNode(Node):
         self.create_timer(self.runner.dt, self.on_tick)
 
     def on_scan(self, m: LaserScanMsg) -> None:
-        self.scan = LaserScan(np.asarray(m.ranges), m.angle_min, m.angle_increment, m.range_min, m.range_max)
+        self.scan = scan_of(m)
 
     def on_odom(self, i: int, m: Odometry) -> None:
-        p = m.pose.pose
-        self.poses[i] = (p.position.x, p.position.y, yaw_of(p.orientation))
+        self.poses[i] = pose_of(m)
 
     def on_tracks(self, m) -> None:
         self.movers = tracks_of(m)
 
     def on_goals(self, m: PoseArray) -> None:
-        self.goals = np.array([[p.position.x, p.position.y] for p in m.poses])
+        self.goals = goals_of(m)
         self.started = False
 
     def on_tick(self) -> None:

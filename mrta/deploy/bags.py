@@ -64,6 +64,22 @@ def typestore(ros1: bool):
     return store
 
 
+def scan_of(msg) -> LaserScan:
+    """The ``LaserScan`` the runner reads from a ``sensor_msgs/LaserScan`` message."""
+    return LaserScan(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max)
+
+
+def pose_of(msg) -> tuple[float, float, float]:
+    """``(x, y, yaw)`` of a ``nav_msgs/Odometry`` message."""
+    p = msg.pose.pose
+    return p.position.x, p.position.y, yaw_of(p.orientation)
+
+
+def goals_of(msg) -> np.ndarray:
+    """``[m, 2]`` goal positions of a ``geometry_msgs/PoseArray`` message."""
+    return np.array([[p.position.x, p.position.y] for p in msg.poses], np.float64).reshape(-1, 2)
+
+
 def tracks_of(msg) -> np.ndarray:
     """``[n, 5]`` (x, y, vx, vy, radius) of the circles of an ``obstacle_detector/Obstacles``
     message, as ``PolicyRunner.act(movers=)`` takes them; the radius is ``true_radius`` (the
@@ -218,7 +234,8 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
         conns = [c for c in reader.connections if c.topic in wanted]
 
         def ready() -> bool:
-            """Every robot has a scan and a pose, and the goals are known."""
+            """Every robot has a scan, a pose and (for a policy that reads them) tracks, and the
+            goals are known."""
             return (goal_xy is not None and all(s is not None for s in scans) and not np.isnan(poses).any()
                     and all(t is not None for t in seen_tracks))
 
@@ -238,18 +255,17 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
                 next_tick += period_ns
             if conn.topic == "/goals":
                 if goal_xy is None:
-                    goal_xy = np.array([[p.position.x, p.position.y] for p in msg.poses])
+                    goal_xy = goals_of(msg)
             elif conn.topic in track_topics:
+                latest = tracks_of(msg)
                 for i in track_topics[conn.topic]:
-                    seen_tracks[i] = tracks_of(msg)
+                    seen_tracks[i] = latest
             elif conn.topic in scan_topics:
-                scans[scan_topics[conn.topic]] = LaserScan(np.asarray(msg.ranges), msg.angle_min, msg.angle_increment,
-                                                           msg.range_min, msg.range_max)
+                scans[scan_topics[conn.topic]] = scan_of(msg)
                 if next_tick is None and scan_topics[conn.topic] == 0:
                     next_tick = stamp
             else:
-                p = msg.pose.pose
-                poses[odom_topics[conn.topic]] = (p.position.x, p.position.y, yaw_of(p.orientation))
+                poses[odom_topics[conn.topic]] = pose_of(msg)
         if next_tick is not None and ready():
             tick(next_tick)
     return Replayed(steps, commands)
