@@ -405,3 +405,34 @@ def test_microbatches_take_the_same_gradient_step_as_the_whole_minibatch(tmp_pat
 def test_microbatches_refuse_per_minibatch_advantage_normalisation(tmp_path):
     with pytest.raises(ConfigError, match="ppo.microbatch_size.*normalize_advantage"):
         load_train_config(smoke(tmp_path, "ppo.microbatch_size=64"))
+
+
+def test_init_from_starts_a_fine_tune_from_a_checkpoints_weights(tmp_path, capsys):
+    from mrta.train.trainer import Trainer, prepare_run_dir
+
+    assert main(smoke(tmp_path, "exp_name=base", "env.scenario=full", "collector.total_frames=256")) == 0
+    path = tmp_path / "base" / "checkpoints" / "last.pt"
+    base = load(path)
+    movers = ["env.scenario=full", "env.overrides.observation.movers=2", "collector.total_frames=256"]
+    cfg = load_train_config(smoke(tmp_path, "exp_name=ft", f"init_from={path}", *movers))
+    tr = Trainer(cfg, prepare_run_dir(cfg)[0])
+    start = {k: v.clone() for k, v in tr.model.state_dict().items()}
+    tr.collector.shutdown()
+    tr._release()
+    trunk = "module.0.module.trunk.0.weight"
+    for name, p in base["model"].items():
+        if name != trunk:
+            assert torch.equal(start[name], p), name
+    w = start[trunk]  # trunk input: lidar 128, goals 64, others 64, movers 32, time 1
+    assert torch.equal(w[:, :256], base["model"][trunk][:, :256]) and torch.equal(w[:, -1], base["model"][trunk][:, -1])
+    assert w.shape[1] == 257 + 32 and not w[:, 256:288].any()
+    assert main(smoke(tmp_path, "exp_name=ft2", f"init_from={path}", *movers)) == 0  # the command line
+    tuned = load(tmp_path / "ft2" / "checkpoints" / "last.pt")
+    assert tuned["counters"]["frames"] == 256 and tuned["observation_shapes"]["movers"] == 2  # its own counters
+    assert tuned["model"][trunk][:, 256:288].any()  # the mover columns learn
+    assert main(smoke(tmp_path, "exp_name=nope", "init_from=no/such.pt")) == 2
+    assert "no/such.pt: no such file" in capsys.readouterr().err and not (tmp_path / "nope").exists()
+    assert main(smoke(tmp_path, "exp_name=other", f"init_from={path}", "env.scenario=full",
+                      "env.overrides.observation.lidar_bins=45")) == 2
+    err = capsys.readouterr().err
+    assert "init_from=" in err and "differ beyond added tracked movers" in err and len(err.strip().splitlines()) == 1

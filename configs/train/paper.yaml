@@ -2,6 +2,7 @@
 exp_name: paper               # runs/<exp_name>/
 runs_dir: runs                # parent of run directories
 resume: none                  # none | auto | path/to/checkpoint.pt
+init_from: none               # none | path/to/checkpoint.pt: start from its weights (a fine-tune)
 seed: 0                       # seeds everything
 device: cpu                   # cpu | cuda[:N]
 env:

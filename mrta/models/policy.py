@@ -24,7 +24,7 @@ nothing of the simulator.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal, get_args
 
 import torch
@@ -397,6 +397,31 @@ class ConcatMLP(nn.Module):
 
     def forward(self, *parts: Tensor) -> Tensor:
         return self.mlp(torch.cat(parts, dim=-1))
+
+
+def warm_start(model: nn.Module, weights: dict[str, Tensor], source: ObservationShapes) -> dict[str, Tensor]:
+    """A state dict for ``model`` that starts it from ``weights``, a network of the same
+    configuration trained on observations of shapes ``source``.
+
+    Where ``model`` reads the same observation, that is ``weights``. Where it also reads tracked
+    movers (``observation.movers``) and ``source`` did not, its mover layer keeps ``model``'s
+    initialisation and the trunk's columns for the mover embedding are zero: ``model`` computes
+    the function of ``weights`` until training moves them, and the mover layer's gradient flows
+    once the columns have. ``ValueError`` naming both shapes if they differ otherwise."""
+    encoder = encoder_of(model)
+    target = encoder.shapes
+    if replace(source, movers=target.movers) != target or source.movers not in (0, target.movers):
+        raise ValueError(f"observation shapes differ beyond added tracked movers: checkpoint {source}, network {target}")
+    if source.movers == target.movers:
+        return weights
+    own = model.state_dict()
+    trunk = next(name for name, p in model.named_parameters() if p is encoder.trunk[0].weight)
+    cfg = encoder.cfg
+    start = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed  # trunk input: lidar, goals, others, movers, time
+    w = weights[trunk]
+    zeros = torch.zeros(w.shape[0], cfg.movers_embed, dtype=w.dtype)
+    out = {**weights, trunk: torch.cat((w[:, :start], zeros, w[:, start:]), dim=1)}
+    return {**{k: v for k, v in own.items() if k not in out}, **out}
 
 
 Critic = Literal["decentralized", "centralized"]

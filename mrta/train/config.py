@@ -166,6 +166,11 @@ class TrainConfig:
     """Parent directory of run directories."""
     resume: str = "none"
     """none | auto (latest checkpoint of runs/<exp_name>) | a checkpoint path."""
+    init_from: str = "none"
+    """none (fresh weights) | a checkpoint path: start the network from its weights (not its
+    optimizer, counters or curriculum), a fine-tune. A checkpoint trained without
+    ``observation.movers`` starts a network that has them as the same policy (its trunk's mover
+    columns zero). Ignored when the run resumes (its own checkpoint holds the weights)."""
     seed: int = 0
     """Seeds torch, the environments and the collector."""
     device: str = "cpu"

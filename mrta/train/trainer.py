@@ -32,7 +32,7 @@ from torchrl.objectives.value import GAE
 from mrta.collectors import EnvFactory, batches, make_collector, push_stage
 from mrta.collectors.factory import EPISODE_REWARD
 from mrta.collectors.ray import WorkerDied
-from mrta.config import ConfigError, merge, to_dict
+from mrta.config import ConfigError, first_line, merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
 from mrta.models import ObservationShapes, make_actor_critic
@@ -42,8 +42,9 @@ from mrta.models.policy import (
     loss_value_head,
     recurrent_core_of,
     set_precision,
+    warm_start,
 )
-from mrta.train.checkpoint import CheckpointManager, RunLock, load, restore
+from mrta.train.checkpoint import CheckpointError, CheckpointManager, RunLock, load, restore
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.history import FrameHistory, stacked_policy
 from mrta.train.logging import MetricLogger
@@ -169,6 +170,8 @@ class Trainer:
         self.model = make_actor_critic(self.shapes, preset=cfg.model.preset, action_spec=probe.full_action_spec,
                                        memory=cfg.model.memory, critic=cfg.model.critic,
                                        goals=cfg.model.goals)
+        if cfg.init_from != "none" and resume_from is None:
+            self._init_weights(Path(cfg.init_from))
         self.model.to(self.device)
         self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
         probe.close()
@@ -229,6 +232,15 @@ class Trainer:
         self.logger = MetricLogger(cfg, self.run_dir)
         if self.compute_dtype != torch.float32:
             self.logger.message(f"model.precision={cfg.model.precision}: encoder and trunk compute in {self.compute_dtype}")
+
+    def _init_weights(self, path: Path) -> None:
+        """The network from checkpoint ``path``'s weights (``init_from``), nothing else of its run."""
+        state = load(path)
+        try:
+            weights = warm_start(self.model, state["model"], ObservationShapes(**state["observation_shapes"]))
+        except (ValueError, KeyError, TypeError) as e:
+            raise CheckpointError(f"init_from={path}: {first_line(e)}") from None
+        restore(self.model, weights, path)
 
     @staticmethod
     def _seed(seed: int) -> None:
@@ -567,6 +579,8 @@ class Trainer:
 def prepare_run_dir(cfg: TrainConfig) -> tuple[Path, Path | None]:
     """The run directory and the checkpoint to resume from; never overwrites an existing run."""
     run_dir = Path(cfg.runs_dir) / cfg.exp_name
+    if cfg.init_from != "none":
+        load(cfg.init_from)  # CheckpointError before anything is created
     if cfg.resume == "none":
         if run_dir.exists():
             raise FileExistsError(
