@@ -229,20 +229,35 @@ def test_a_full_disk_while_writing_the_report_leaves_no_report(tmp_path, capsys,
 
 
 # -- an interrupted evaluation ---------------------------------------------------------------------
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupted_evaluation_writes_no_report(tmp_path, sig):
-    out = tmp_path / "ev"
-    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "eval.py"), "policy=greedy", "episodes=400",
-                             "num_envs=4", "compile=false", f"out={out}", "progress_bar=false"],
+def interrupt(script: str, args: list[str], sig: signal.Signals, after_s: float) -> tuple[int, str]:
+    """Start ``scripts/<script>.py args`` as a terminal would, send ``sig`` after ``after_s`` s;
+    returns the exit code and stderr."""
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / f"{script}.py"), *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             # a background shell starts its jobs with SIGINT ignored; a terminal's Ctrl-C does not
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(8)
+    time.sleep(after_s)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    return proc.returncode, err
+
+
+# 0.5 s: still importing torch; 8 s: running episodes on an idle machine
+@pytest.mark.parametrize(("sig", "after_s"), [(signal.SIGINT, 8), (signal.SIGTERM, 8), (signal.SIGTERM, 0.5)])
+def test_an_interrupted_evaluation_writes_no_report(tmp_path, sig, after_s):
+    out = tmp_path / "ev"
+    code, err = interrupt("eval", ["policy=greedy", "episodes=400", "num_envs=4", "compile=false", f"out={out}",
+                                   "progress_bar=false"], sig, after_s)
+    assert code == 130, err
     assert err.strip().splitlines()[-1] == "eval: interrupted: no report.json written" and "Traceback" not in err
     assert not (out / "report.json").exists() and not list(out.glob("*.tmp"))
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_training_interrupted_while_it_starts_ends_in_one_line(tmp_path, sig):
+    code, err = interrupt("train", ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=r"], sig, 0.5)
+    assert code == 130, err
+    assert err.strip().splitlines() == ["mrta-train: interrupted while starting: no iteration ran"]
 
 
 # -- fuzzed scenario and curriculum dictionaries -----------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 
 from mrta.config import ConfigError, cli_args
@@ -12,14 +13,19 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
         return 0
-    from mrta.collectors.ray import WorkerDied, init_ray
-    from mrta.train.checkpoint import CheckpointWriteError
-    from mrta.train.config import collector_backend, load_train_config
-    from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
+
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
 
     owns_ray = False
+    previous = signal.signal(signal.SIGTERM, interrupted)  # until the trainer installs its own handlers
     try:
         try:
+            from mrta.collectors.ray import WorkerDied, init_ray
+            from mrta.train.checkpoint import CheckpointWriteError
+            from mrta.train.config import collector_backend, load_train_config
+            from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
+
             cfg = load_train_config(args)
             if collector_backend(cfg.collector) == "ray":
                 owns_ray = init_ray(cfg.ray)  # an unreachable cluster is refused before the run directory exists
@@ -28,6 +34,11 @@ def main(argv: list[str] | None = None) -> int:
         except (ConfigError, FileExistsError, FileNotFoundError) as e:
             print(f"mrta-train: error: {e}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            print("mrta-train: interrupted while starting: no iteration ran", file=sys.stderr)
+            return 130
+        finally:
+            signal.signal(signal.SIGTERM, previous)
         try:
             counters = trainer.run()
         except TrainingDiverged as e:
