@@ -62,3 +62,17 @@ def test_readme_layout_table_matches_the_tree():
                 if m.name != "__init__.py" and str(m.relative_to(ROOT)) not in named
                 and str(m.parent.relative_to(ROOT)) not in named]
     assert not unlisted, f"modules missing from the README layout table: {unlisted}"
+    rows = dict(re.findall(r"^\| `([^`]+)` \|(.*)$", text, flags=re.M))
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    if tracked.returncode != 0:
+        pytest.skip("not a git checkout: the tracked files are unknown")
+    files = tracked.stdout.split()
+    top = {f.split("/")[0] + ("/" if "/" in f else "") for f in files} - {".gitattributes", ".gitignore", "README.md"}
+    uncovered = sorted(t for t in top if not any(p == t or p.startswith(t) for p in rows))
+    assert not uncovered, f"top-level entries missing from the README layout table: {uncovered}"
+    # the files of a directory row are named in it, by file name or (configs) by stem
+    for folder in ("scripts/", "benchmarks/", "configs/scenarios/", "configs/train/", "configs/curriculum/"):
+        names = re.findall(r"`([^`]+)`", rows[folder])
+        unnamed = [f for f in files if f.startswith(folder) and "/" not in f[len(folder):]
+                   and Path(f).name not in names and Path(f).stem not in names]
+        assert not unnamed, f"the README layout row {folder} does not name {unnamed}"
