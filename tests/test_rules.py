@@ -3,7 +3,7 @@ hand-made states."""
 
 import torch
 
-from mrta.envs.rules import claim_goals, episode_end
+from mrta.envs.rules import claim_goals, episode_end, record_collisions
 from mrta.envs.state import Episode, Goals, Robots
 
 T, F = True, False
@@ -79,3 +79,15 @@ def test_a_collision_in_the_step_of_the_last_claim_is_no_success():
     assert end.success.tolist() == [F] and end.terminated.tolist() == [T]
     agent = episode_end(r, g, episode(time=9.0, end_episode=False), claimed, collided)
     assert agent.success.tolist() == [T]  # under end_agent the collision ends only that robot
+
+
+def test_the_collision_record_keeps_each_robots_first_cause():
+    r = robots(active=torch.ones(2, 3, dtype=torch.bool))
+    r.cause = torch.tensor([[2, 0, 0], [0, 0, 0]])  # robot 0 of arena 0 hit a static obstacle earlier
+    ep = episode(2)
+    ep.collision = torch.tensor([T, F])
+    rec = record_collisions(r, ep, torch.tensor([[T, T, F], [F, F, F]]), torch.tensor([[3, 1, 0], [0, 0, 0]]))
+    assert rec.cause.tolist() == [[2, 1, 0], [0, 0, 0]]
+    assert rec.collision.tolist() == [T, F]
+    rec = record_collisions(r, episode(2), torch.tensor([[F, F, F], [F, F, T]]), torch.tensor([[0, 0, 0], [0, 0, 4]]))
+    assert rec.collision.tolist() == [F, T] and rec.cause[1].tolist() == [0, 0, 4]

@@ -32,6 +32,12 @@ from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.sim import World
 from mrta.envs.specs import env_specs
 from mrta.envs.stage_table import StageTable
+from mrta.envs.state import STATE_FIELDS
+
+SNAPSHOT = ("robot_pos", "robot_yaw", "robot_cmd", "robot_active", "robot_done", "goal_pos", "goal_active", "goal_owner",
+            "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
+            "mov_pos", "mov_vel", "mov_r", "mov_active", "arena_size", "time", "tolerance")
+"""The ``STATE_FIELDS`` that ``MultiRobotEnv.snapshot`` returns (with ``robot_radius``)."""
 
 
 class MultiRobotEnv(EnvBase):
@@ -155,11 +161,8 @@ class MultiRobotEnv(EnvBase):
         """World state for evaluation and pictures (copies, ``[B, ...]``): robot poses and the
         commands actually applied, goals and their owners, obstacles. Not an observation: no
         policy should read it."""
-        w = self.world
-        names = ("robot_pos", "robot_yaw", "robot_cmd", "robot_active", "robot_done", "goal_pos", "goal_active",
-                 "goal_owner", "circ_pos", "circ_r", "circ_active", "box_pos", "box_half", "box_yaw", "box_active",
-                 "mov_pos", "mov_vel", "mov_r", "mov_active", "arena_size", "time", "tolerance")
-        out = {n: getattr(w, n).clone() for n in names}
+        state = self.world.state.clone()
+        out = {n: getattr(getattr(state, group), field) for n, (group, field) in STATE_FIELDS.items() if n in SNAPSHOT}
         out["robot_radius"] = torch.tensor(self.spec.robots.radius)
         return out
 

@@ -1,5 +1,5 @@
-"""The episode rules as functions of state and events: who claims which goal, and when an
-episode ends. Pure functions of the arena state's groups (``mrta.envs.state``: ``[B, R]``
+"""The episode rules as functions of state and events: who claims which goal, what the episode
+remembers of its collisions, and when it ends. Pure functions of the arena state's groups (``mrta.envs.state``: ``[B, R]``
 robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's events; ``World.step`` applies
 them after its backend has moved everything."""
 
@@ -68,3 +68,17 @@ def episode_end(robots: Robots, goals: Goals, episode: Episode, claimed: Tensor,
     terminated = success | crash_end | all_stopped
     truncated = (episode.time >= episode.t_max - 1e-6) & ~terminated
     return Ending(done, success, terminated, truncated)
+
+
+class CollisionRecord(NamedTuple):
+    collision: Tensor
+    """``[B]`` some robot collided since the episode started (``Episode.collision``)."""
+    cause: Tensor
+    """``[B, R]`` what each robot first hit this episode (``Robots.cause``; 0: nothing)."""
+
+
+def record_collisions(robots: Robots, episode: Episode, collided: Tensor, cause: Tensor) -> CollisionRecord:
+    """The episode's collision record after a step whose ``collided`` robots hit ``cause``
+    (``[B, R]``, a ``physics.CONTACT_CAUSES`` code): a robot's first cause is kept."""
+    return CollisionRecord(episode.collision | collided.any(-1),
+                           torch.where((robots.cause == 0) & collided, cause, robots.cause))

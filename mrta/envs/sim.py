@@ -155,8 +155,8 @@ class World:
         end = rules.episode_end(state.robots, state.goals, state.episode, claimed, collided)
         self.robot_done, success = end.robot_done, end.success
         self.last_success = success
-        self.episode_collision = self.episode_collision | collided.any(-1)
-        self.robot_cause = torch.where((self.robot_cause == 0) & collided, cause, self.robot_cause)
+        record = rules.record_collisions(state.robots, state.episode, collided, cause)
+        self.episode_collision, self.robot_cause = record.collision, record.cause
         return StepEvents(acting, collided, cause, struck, claimed, claims.occupied, success, end.terminated, end.truncated)
 
     def _contact_causes(self, v: Tensor, collided: Tensor) -> tuple[Tensor, Tensor]:
