@@ -46,12 +46,11 @@ reproduce: $(STAMP)
 		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
 		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
 
-# The shipped policy's second step (pretrained/README.md): reproduce's best.pt fine-tuned with
-# tracked movers (observation.movers: 2) at a low constant lr for 3.01 M frames (184 batches, about
+# The shipped policy's second step (pretrained/README.md): reproduce's best.pt fine-tuned on the
+# full task with new goals every episode at a low constant lr for 3.01 M frames (184 batches, about
 # half an hour here), validated every 1.5 M frames; the shipped policy is this run's best.pt.
 finetune: $(STAMP)
-	$(PY) scripts/train.py preset=default exp_name=finetune \
-		init_from=runs/reproduce/checkpoints/best.pt env.overrides.observation.movers=2 \
+	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/reproduce/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode ppo.lr=0.00015 ppo.lr_decay=1.0 \
 		collector.total_frames=3014656 logger.progress_bar=false checkpoint.every_frames=1000000 \
 		checkpoint.keep_last=40 eval.every_frames=1500000
