@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 import sys
 import types
 import typing
@@ -191,6 +192,12 @@ def parse_overrides(args: list[str]) -> dict[str, Any]:
         except yaml.YAMLError as e:
             raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
     return out
+
+
+def sigterm_as_interrupt(signum: int, frame: Any) -> None:
+    """A ``signal.SIGTERM`` handler that raises ``KeyboardInterrupt`` as Ctrl-C does, so a
+    command ends a terminated run by the same one-line path as an interrupted one."""
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def cli_args(argv: list[str] | None, doc: str | None) -> list[str] | None:

@@ -4,7 +4,7 @@ import signal
 import sys
 
 
-def _interrupted(signum, frame):
+def _interrupted(signum, frame):  # mrta.config.sigterm_as_interrupt, before anything is imported
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 

@@ -4,12 +4,12 @@ import signal
 import sys
 
 
-def _interrupted(signum, frame):
+def _interrupted(signum, frame):  # mrta.config.sigterm_as_interrupt, before anything is imported
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 if __name__ == "__main__":
-    # Ctrl-C or SIGTERM while torch is still importing: one line, exit 130 (main keeps it until the trainer installs its own)
+    # Ctrl-C or SIGTERM while torch is still importing: one line, exit 130
     signal.signal(signal.SIGTERM, _interrupted)
     try:
         from mrta.train.cli import main

@@ -64,8 +64,7 @@ def test_readme_layout_table_matches_the_tree():
     assert not unlisted, f"modules missing from the README layout table: {unlisted}"
     rows = dict(re.findall(r"^\| `([^`]+)` \|(.*)$", text, flags=re.M))
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
-    if tracked.returncode != 0:
-        pytest.skip("not a git checkout: the tracked files are unknown")
+    assert tracked.returncode == 0, f"the tests run in a git checkout: git ls-files failed: {tracked.stderr}"
     files = tracked.stdout.split()
     top = {f.split("/")[0] + ("/" if "/" in f else "") for f in files} - {".gitattributes", ".gitignore", "README.md"}
     uncovered = sorted(t for t in top if not any(p == t or p.startswith(t) for p in rows))

@@ -1,7 +1,7 @@
 """The episode rules as functions of state and events: who claims which goal, what the episode
-remembers of its collisions, and when it ends. Pure functions of the arena state's groups (``mrta.envs.state``: ``[B, R]``
-robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's events; ``World.step`` applies
-them after its backend has moved everything."""
+remembers of its collisions, and when it ends. Pure functions of the arena state's groups
+(``mrta.envs.state``: ``[B, R]`` robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's
+events; ``World.step`` applies them after its backend has moved everything."""
 
 from __future__ import annotations
 

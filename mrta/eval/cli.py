@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from mrta.config import ConfigError, build, cli_args, merge, nest, to_dict
+from mrta.config import ConfigError, build, cli_args, merge, nest, sigterm_as_interrupt, to_dict
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
 from mrta.train.config import parse_overrides
@@ -272,10 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     args = cli_args(argv, __doc__)
     if args is None:
         return 0
-    def interrupted(signum, frame):
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    previous = signal.signal(signal.SIGTERM, interrupted)
+    previous = signal.signal(signal.SIGTERM, sigterm_as_interrupt)
     cfg = None
     try:
         cfg = load_eval_config(args)

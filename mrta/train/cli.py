@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 
-from mrta.config import ConfigError, cli_args
+from mrta.config import ConfigError, cli_args, sigterm_as_interrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -14,11 +14,8 @@ def main(argv: list[str] | None = None) -> int:
         print("presets: configs/train/*.yaml; every key: see the preset files and mrta/train/config.py")
         return 0
 
-    def interrupted(signum, frame):
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
     owns_ray = False
-    previous = signal.signal(signal.SIGTERM, interrupted)  # until the trainer installs its own handlers
+    previous = signal.signal(signal.SIGTERM, sigterm_as_interrupt)  # until the trainer installs its own handlers
     try:
         try:
             from mrta.collectors.ray import WorkerDied, init_ray
