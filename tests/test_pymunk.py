@@ -151,11 +151,13 @@ def test_check_env_specs_and_rollout_with_resets():
 def test_debug_picture(tmp_path):
     env = MultiRobotEnv(load_scenario("full", sim={"backend": "pymunk"}, lidar={"beams": 36}), num_envs=1)
     env.reset()
-    ax = env.world.backend.debug_draw(0)
+    ax = env.backend_picture(0)
     path = tmp_path / "space.png"
     ax.figure.savefig(path)
     assert path.stat().st_size > 1000
     assert len(ax.patches) + len(ax.lines) >= 4 + 4  # walls, robots, obstacles
+    torch_env = MultiRobotEnv(load_scenario("full", lidar={"beams": 36}), num_envs=1)
+    assert torch_env.backend_picture(0) is None  # the torch world's state is drawn by render()
 
 
 def test_sim_parity_script(tmp_path, capsys):

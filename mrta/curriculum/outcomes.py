@@ -8,6 +8,7 @@ import torch
 from tensordict import TensorDictBase
 
 from mrta.collectors.factory import EPISODE_REWARD
+from mrta.envs.rules import goal_fraction
 
 
 @dataclass(frozen=True)
@@ -52,8 +53,8 @@ class EpisodeOutcomes:
         done = nxt["done"].squeeze(-1)
         agents = nxt["agents"][done]  # [n, R]
         used = agents["slot_active"].squeeze(-1)
-        goals = agents["observation", "goal_mask"].any(1).sum(-1).clamp_min(1)  # [n] active goals
-        claimed = ((agents["claimed_goal"].squeeze(-1) >= 0) & used).sum(-1)
+        goals = agents["observation", "goal_mask"].any(1).sum(-1)  # [n] active goals
+        claimed_goal = agents["claimed_goal"].squeeze(-1).masked_fill(~used, -1)
         reward = agents.get(EPISODE_REWARD[1]).squeeze(-1) if EPISODE_REWARD[1] in agents.keys() else torch.zeros(used.shape)
         mean_reward = (reward * used).sum(-1) / used.sum(-1).clamp_min(1)
         return cls(
@@ -61,6 +62,6 @@ class EpisodeOutcomes:
             success=nxt["success"].squeeze(-1)[done],
             collision=nxt["episode_collision"].squeeze(-1)[done],
             timeout=nxt["truncated"].squeeze(-1)[done],
-            goal_rate=claimed.float() / goals.float(),
+            goal_rate=goal_fraction(claimed_goal, goals).float(),
             mean_reward=mean_reward,
         )

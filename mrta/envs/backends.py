@@ -42,6 +42,12 @@ class Backend(Protocol):
         """The world's tensors were edited by hand: follow them."""
         ...
 
+    def picture(self, env_index: int):
+        """The backend's own drawing of arena ``env_index`` as matplotlib axes (pymunk: its
+        space, bodies as it simulates them), or None where it has nothing beyond the world's
+        state (``MultiRobotEnv.render`` draws that)."""
+        ...
+
 
 def backend_class(name: str, device: torch.device) -> type:
     """The class of backend ``name``; ``ValueError`` if it cannot run on ``device`` (a class

@@ -174,6 +174,11 @@ class MultiRobotEnv(EnvBase):
         ranges = self.world.lidar(torch.tensor([env_index], device=self.device))[0].cpu().numpy() if lidar else None
         return draw(snap, env_index, size=size, lidar=ranges)
 
+    def backend_picture(self, env_index: int = 0):
+        """The backend's own drawing of arena ``env_index`` (matplotlib axes; pymunk: its space),
+        None for a backend that has none (torch)."""
+        return self.world.backend.picture(env_index)
+
     @property
     def _term_names(self) -> list[str]:
         return [*self.rewards.names, *EVENT_TERMS]

@@ -220,7 +220,7 @@ class PymunkBackend:
         return torch.as_tensor(ranges, dtype=torch.float32)
 
     # -- pictures ------------------------------------------------------------------------------
-    def debug_draw(self, env_index: int = 0, ax=None):
+    def picture(self, env_index: int = 0, ax=None):
         """Draw arena ``env_index``'s space with ``pymunk.matplotlib_util.DrawOptions`` (robots blue,
         moving obstacles green, static shapes grey) and its goals as red crosses; returns the axes."""
         world = self.world

@@ -82,3 +82,10 @@ def record_collisions(robots: Robots, episode: Episode, collided: Tensor, cause:
     (``[B, R]``, a ``physics.CONTACT_CAUSES`` code): a robot's first cause is kept."""
     return CollisionRecord(episode.collision | collided.any(-1),
                            torch.where((robots.cause == 0) & collided, cause, robots.cause))
+
+
+def goal_fraction(claimed_goal: Tensor, goals: Tensor) -> Tensor:
+    """The fraction of an episode's goals that robots claimed: robots holding a goal
+    (``claimed_goal >= 0``, ``[..., R]``, -1 for unused slots too) over the episode's active goals
+    (``goals``, ``[...]``; at least one counted). The one definition of ``goal_rate``."""
+    return (claimed_goal >= 0).sum(-1) / goals.clamp_min(1)

@@ -41,6 +41,9 @@ class TorchBackend:
     def sync(self) -> None:
         """Nothing to rebuild: the world's tensors are the state."""
 
+    def picture(self, env_index: int) -> None:
+        """None: the world's tensors are all there is to draw (``MultiRobotEnv.render``)."""
+
     def integrate(self, v: Tensor, omega: Tensor, acting: Tensor) -> tuple[Tensor, Tensor]:
         """Move robots and moving obstacles through one control period in ``spec.substeps``
         sub-steps; a robot stops at its first contact. Returns ``[B, R]`` which robots were

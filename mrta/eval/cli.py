@@ -248,8 +248,9 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         report["sim_to_sim"] = {name: {k: rates[name][k] for k in GAP_KEYS} for name in ("torch", "pymunk")}
         report["sim_to_sim"]["success_gap"] = rates["torch"]["success_rate"] - rates["pymunk"]["success_rate"]
     out.mkdir(parents=True, exist_ok=True)
-    if cfg.backend == "pymunk":  # arena 0 as pymunk holds it at the end of the run
-        env.world.backend.debug_draw(0).figure.savefig(out / "pymunk_space.png", dpi=100)
+    backend_picture = env.backend_picture(0)  # arena 0 as the backend holds it at the end of the run
+    if backend_picture is not None:
+        backend_picture.figure.savefig(out / f"{cfg.backend}_space.png", dpi=100)
     first = [ep for ep in result.episodes if ep.arena == 0][: cfg.plot_episodes]
     report["pictures"] = [str(plot_trajectories(ep, ep.layout, out / f"trajectory_{k}.png").name) for k, ep in enumerate(first)]
     if result.frames:

@@ -9,7 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 from scipy.optimize import linear_sum_assignment
+
+from mrta.envs.rules import goal_fraction
 
 
 @dataclass
@@ -266,7 +269,8 @@ def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, 
         "timeout_driving_rate": float(np.mean([k == "still_driving" for k in kinds])),
         "collisions_by_cause": collision_breakdown(episodes),
         "mover_strikes_by_bearing": mover_strike_bearings(episodes),
-        "goal_rate": float(np.mean([(ep.claimed_goal >= 0).sum() / max(len(ep.goals), 1) for ep in episodes])),
+        "goal_rate": float(np.mean([float(goal_fraction(torch.as_tensor(ep.claimed_goal), torch.tensor(len(ep.goals))))
+                                    for ep in episodes])),
         "makespan_mean": _mean_std(spans)[0],
         "makespan_std": _mean_std(spans)[1],
         "makespan_ci95": list(bootstrap_ci(spans[np.isfinite(spans)], seed=seed)),
