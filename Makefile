@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test test-all lint bench train reproduce finetune demo clean
+.PHONY: install test test-all lint bench train reproduce curriculum finetune demo clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -38,19 +38,24 @@ bench: $(STAMP)
 train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
-# The shipped policy's first step, from scratch (pretrained/README.md): the curriculum for two hours
-# of wall clock (SIGTERM then writes last.pt), validation every 6 M frames on the validation seed
-# choosing best.pt, which `make finetune` continues from.
+# The shipped policy from scratch in one command (pretrained/README.md): `curriculum`, then
+# `finetune` from its best.pt; about two and a half hours on two cores.
 reproduce: $(STAMP)
-	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=reproduce curriculum=default \
+	$(MAKE) curriculum
+	$(MAKE) finetune
+
+# Step 1: the curriculum for two hours of wall clock (SIGTERM then writes last.pt), validation every
+# 6 M frames on the validation seed choosing best.pt.
+curriculum: $(STAMP)
+	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=curriculum curriculum=default \
 		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
 		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
 
-# The shipped policy's second step (pretrained/README.md): reproduce's best.pt fine-tuned on the
-# full task with new goals every episode at a low constant lr for 3.01 M frames (184 batches, about
-# half an hour here), validated every 1.5 M frames; the shipped policy is this run's best.pt.
+# Step 2: step 1's best.pt fine-tuned on the full task with new goals every episode at a low
+# constant lr for 3.01 M frames (184 batches, about half an hour), validated every 1.5 M frames;
+# the shipped policy is this run's best.pt.
 finetune: $(STAMP)
-	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/reproduce/checkpoints/best.pt \
+	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/curriculum/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode ppo.lr=0.00015 ppo.lr_decay=1.0 \
 		collector.total_frames=3014656 logger.progress_bar=false checkpoint.every_frames=1000000 \
 		checkpoint.keep_last=40 eval.every_frames=1500000
