@@ -3,7 +3,7 @@ hand-made states."""
 
 import torch
 
-from mrta.envs.rules import claim_goals, episode_end, record_collisions
+from mrta.envs.rules import claim_goals, episode_end, goal_fraction, record_collisions
 from mrta.envs.state import Episode, Goals, Robots
 
 T, F = True, False
@@ -91,3 +91,9 @@ def test_the_collision_record_keeps_each_robots_first_cause():
     assert rec.collision.tolist() == [T, F]
     rec = record_collisions(r, episode(2), torch.tensor([[F, F, F], [F, F, T]]), torch.tensor([[0, 0, 0], [0, 0, 4]]))
     assert rec.collision.tolist() == [F, T] and rec.cause[1].tolist() == [0, 0, 4]
+
+
+def test_goal_fraction_counts_robots_holding_a_goal_over_the_active_goals():
+    claimed = torch.tensor([[-1, 0, 2, -1], [1, 0, 2, 3], [-1, -1, -1, -1]])
+    goals = torch.tensor([3, 4, 0])
+    assert torch.allclose(goal_fraction(claimed, goals), torch.tensor([2 / 3, 1.0, 0.0]))
