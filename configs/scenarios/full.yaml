@@ -9,6 +9,7 @@ robots:
   radius: 0.2                   # collision radius (m)
   max_linear_speed: 0.26        # m/s at action +1 (Waffle Pi limit)
   max_angular_speed: 1.82       # rad/s at action +1 (Waffle Pi limit)
+  stop_distance: null           # collision monitor margin (m): linear speed capped short of the scan's returns; null: off
 goals:
   slots: 4                      # goal slots (fixed for a run)
   count: 4                      # active goals (= robots in the paper)

@@ -12,7 +12,8 @@ derivatives, the frame history, the lidar min-pooled to the policy's bins with i
 the time since the start, the goal masks and "claimed" flags, and (for a policy trained with
 ``observation.movers``) the nearest tracked moving obstacles in the robot's frame. Goal claims are tracked from the
 poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
-claims the nearest one and parks there); a parked robot gets ``(0, 0)``.
+claims the nearest one and parks there); a parked robot gets ``(0, 0)``. A scenario with
+``robots.stop_distance`` passes the linear command through the simulator's collision monitor.
 
 Only numpy and onnxruntime are imported (no torch). The scenario parameters the observation
 needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
@@ -91,6 +92,21 @@ def open_actor(path: str | Path):
     return session
 
 
+def monitor_speed(v: float, omega: float, ranges: np.ndarray, angles: np.ndarray, radius: float,
+                  stop_distance: float, dt: float) -> float:
+    """One robot's ``mrta.envs.actions.monitor_speed`` (the simulator's collision monitor):
+    ``v`` capped so that the disc grown by ``stop_distance`` reaches no reading of ``ranges``
+    (bearings ``angles``) within ``dt``, moving along the heading turned by ``omega * dt / 2``."""
+    phi = angles - 0.5 * dt * omega
+    sign = -1.0 if v < 0 else 1.0
+    ahead, side = sign * ranges * np.cos(phi), ranges * np.sin(phi)
+    rho = radius + stop_distance
+    in_path = (ahead > 0) & (np.abs(side) < rho)
+    travel = np.where(in_path, ahead - np.sqrt(np.clip(rho * rho - side * side, 0, None)), np.inf).min()
+    limit = max(float(travel), 0.0) / dt
+    return max(v, -limit) if v < 0 else min(v, limit)
+
+
 class ScanResampler:
     """A scan of any beam count and angle convention to the policy's beams (nearest reading by
     angle, then min-pooled to its bins), with ROS range conventions mapped to the simulator's:
@@ -155,6 +171,10 @@ class PolicyRunner:
         r = self.spec["robots"]
         self.v_max, self.w_max = float(r["max_linear_speed"]), float(r["max_angular_speed"])
         self.v_rev = self.v_max if r.get("max_reverse_speed") is None else float(r["max_reverse_speed"])
+        self.radius, self.stop_distance = float(r["radius"]), r.get("stop_distance")
+        """The collision monitor's disc and margin (``robots.stop_distance``; None: off)."""
+        self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
+        """Bearings of the pooled readings the monitor reads."""
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
         self.perm = (np.arange(self.R)[:, None] + np.arange(1, self.R)) % self.R  # others of robot i: i+1, i+2, ...
         self.steps = 0
@@ -278,7 +298,10 @@ class PolicyRunner:
         """The policy's twist for the current observation; ``(0, 0)`` once this robot parked."""
         if self.done[self.robot]:
             return 0.0, 0.0
-        return self.twist(*self._policy(self.last_observation))
+        v, w = self.twist(*self._policy(self.last_observation))
+        if self.stop_distance is not None:  # the simulator's monitor on the scan the policy just read
+            v = monitor_speed(v, w, self.lidar, self.scan_angles, self.radius, float(self.stop_distance), self.dt)
+        return v, w
 
     # -- observation and policy -----------------------------------------------------------------
     def _observation(self, t: float) -> dict[str, np.ndarray]:

@@ -62,3 +62,21 @@ def commands(tensordict: TensorDictBase, spec: ScenarioSpec, shape: tuple[int, .
             if lo < 0 or hi >= ACTION_BINS:
                 raise ValueError(f"{key} must be in [0, {ACTION_BINS - 1}], got values in [{lo}, {hi}]")
     return bin_speeds(spec, lin, ang)
+
+
+def monitor_speed(v: torch.Tensor, omega: torch.Tensor, ranges: torch.Tensor, angles: torch.Tensor,
+                  radius: float, stop_distance: float, dt: float) -> torch.Tensor:
+    """The collision monitor: linear commands ``v`` ``[B, R]`` capped so that, moving straight
+    along the heading turned by half the step's turn ``omega * dt``, the robot's disc grown by
+    ``stop_distance`` touches none of its lidar returns ``ranges`` ``[B, R, L]`` (bearings
+    ``angles`` ``[L]`` in the robot frame) within ``dt``. Returns in the disc already stop it;
+    readings of 0 (an inactive robot) are ignored; turning is never limited (the disc turns in
+    place). Backwards commands are checked against the returns behind."""
+    phi = angles - (0.5 * dt) * omega.unsqueeze(-1)  # [B, R, L] bearings from the mid-step heading
+    sign = torch.where(v < 0, -1.0, 1.0).unsqueeze(-1)
+    ahead, side = sign * ranges * phi.cos(), ranges * phi.sin()
+    rho = radius + stop_distance
+    in_path = (ahead > 0) & (side.abs() < rho)
+    travel = torch.where(in_path, ahead - (rho * rho - side * side).clamp_min(0).sqrt(), torch.inf).amin(-1)
+    limit = travel.clamp_min(0) / dt
+    return torch.where(v < 0, torch.maximum(v, -limit), torch.minimum(v, limit))

@@ -24,8 +24,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from mrta.envs.actions import commands
+from mrta.envs.actions import commands, monitor_speed
 from mrta.envs.geometry import circle_sdf
+from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
@@ -63,6 +64,8 @@ class MultiRobotEnv(EnvBase):
         """The stage each arena's next reset draws (``set_stage``)."""
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
+        self.scan_angles = beam_angles(spec.lidar.beams, device=self.device).view(spec.lidar_bins, -1).mean(-1)
+        """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
         self.R, self.G = spec.robots.slots, spec.goals.slots
         specs = env_specs(spec, num_envs, self._term_names, self.device)
         self.observation_spec, self.action_spec = specs.observation, specs.action
@@ -194,6 +197,10 @@ class MultiRobotEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
         v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
+        r = self.spec.robots
+        if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
+            v = monitor_speed(v, omega, self.observer.lidar, self.scan_angles, r.radius, r.stop_distance,
+                              self.spec.episode.control_period)
         ev = w.step(v, omega)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)

@@ -30,6 +30,10 @@ class Robots:
     middle bin 0); ``0``: forward only, the 17 bins from 0 to ``max_linear_speed``."""
     max_angular_speed: float = 1.82
     """rad/s; action +1 maps to this counter-clockwise turn rate."""
+    stop_distance: float | None = None
+    """Collision monitor (m): each step's linear command is capped so that the robot's disc,
+    grown by this margin, reaches no return of its last lidar scan within the control period
+    (``mrta.envs.actions.monitor_speed``; turning is never limited). ``null``: off."""
 
 
 @dataclass(frozen=True)

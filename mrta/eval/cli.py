@@ -52,6 +52,9 @@ class EvalConfig:
     """With stage: take that stage's scenario overrides from this curriculum (name or YAML path)."""
     stage: str = ""
     """A stage name of `curriculum` to evaluate on (on top of `scenario`); empty: the scenario itself."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Scenario overrides (configs/scenarios keys) on top of the checkpoint's and the stage's,
+    e.g. overrides.robots.stop_distance=0.05 or overrides.lidar.noise_std=0.01."""
     backend: Literal["torch", "pymunk"] = "torch"
     """Simulator: torch (batched, kinematic) or pymunk (contact physics; CPU, ~10^2 env-steps/s)."""
     sim_to_sim: bool = False
@@ -153,6 +156,7 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
         policy, train_cfg, shapes = load_policy(cfg.checkpoint)
         overrides = dict(train_cfg.env.overrides)
     overrides = merge(overrides, stage_overrides(cfg))
+    overrides = merge(overrides, cfg.overrides)
     overrides = merge(overrides, PROTOCOLS[cfg.protocol])
     overrides = merge(overrides, {"sim": {"compile": cfg.compile, "backend": backend or cfg.backend}})
     spec = load_scenario(cfg.scenario, **overrides)
