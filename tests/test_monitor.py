@@ -44,10 +44,13 @@ def test_numpy_runner_matches_the_simulator():
     assert (ours[:, 0] != v[:, 0]).any()  # some commands were capped
 
 
+@pytest.mark.parametrize("backend", ["torch", "pymunk"])
 @pytest.mark.parametrize("obstacle", [{"circle": (1.9, 2.5, 0.3)}, {"box": (1.9, 2.5, 0.2, 0.4, 0.3)},
                                       {"robots_ahead": True}])  # head-on: both stop
-def test_driving_straight_at_an_obstacle_stops_short_of_it(obstacle):
-    env = empty_env(robots={"stop_distance": 0.02}, observation={"lidar_bins": 90})
+def test_driving_straight_at_an_obstacle_stops_short_of_it(obstacle, backend):
+    if backend == "pymunk":
+        pytest.importorskip("pymunk")
+    env = empty_env(robots={"stop_distance": 0.02}, observation={"lidar_bins": 90}, sim={"backend": backend})
     robots = [(1.0, 2.5, 0.0)] + ([(1.9, 2.5, math.pi)] if obstacle.pop("robots_ahead", False) else [])
     place(env, robots=robots, goals=[(4.0, 4.5)], **obstacle)
     for _ in range(60):
