@@ -280,12 +280,12 @@ def test_runner_applies_the_scenarios_collision_monitor():
 
     spec = read_scenario(open_actor(ACTOR))
     plain = PolicyRunner(ACTOR, scenario=spec)
-    monitored = PolicyRunner(ACTOR, scenario={**spec, "robots": {**spec["robots"], "stop_distance": 0.0}})
+    monitored = PolicyRunner(ACTOR, scenario={**spec, "robots": {**spec["robots"], "stop_distance": 0.005}})
     ranges = np.zeros(360)
-    ranges[:3] = ranges[-3:] = 0.21  # a thin pole 1 cm ahead of the disc, nothing else
+    ranges[:3] = ranges[-3:] = 0.21  # a thin pole 1 cm ahead of the disc (5 mm margin), nothing else
     pole = LaserScan(ranges, angle_min=0.0, angle_increment=2 * math.pi / 360, range_min=0.12, range_max=3.5)
     poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
     v, w = plain.reset(pole, poses, goals)
-    capped = monitor_speed(v, w, plain.lidar, plain.scan_angles, 0.2, 0.0, 0.1)
+    capped = monitor_speed(v, w, plain.lidar, plain.scan_angles, 0.2, 0.005, 0.1)
     assert 0 < capped < v  # the policy drives on, the monitor slows it
     assert monitored.reset(pole, poses, goals) == (capped, w)

@@ -65,4 +65,4 @@ def test_off_by_default_and_bad_values_are_named():
     hit = any(step(env, MAX, MID)["agents", "collision"].any() for _ in range(40))
     assert hit
     with pytest.raises(ScenarioError, match="robots.stop_distance"):
-        load_scenario("full", robots={"stop_distance": -0.1})
+        load_scenario("full", robots={"stop_distance": 0.0})

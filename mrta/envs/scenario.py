@@ -154,7 +154,8 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(rev is None or 0 <= rev <= s.robots.max_linear_speed, "robots.max_reverse_speed",
          f"must be null or in [0, robots.max_linear_speed={s.robots.max_linear_speed}], got {rev}")
     stop = s.robots.stop_distance
-    need(stop is None or stop >= 0, "robots.stop_distance", f"must be null or >= 0, got {stop}")
+    need(stop is None or stop > 0, "robots.stop_distance",
+         f"must be null or > 0 (at 0 the disc may stop exactly touching, which is a contact), got {stop}")
     non_negative = {
         "moving_obstacles.speed": s.moving_obstacles.speed_range[0],
         "lidar.range_min": s.lidar.range_min,

@@ -33,7 +33,8 @@ class Robots:
     stop_distance: float | None = None
     """Collision monitor (m): each step's linear command is capped so that the robot's disc,
     grown by this margin, reaches no return of its last lidar scan within the control period
-    (``mrta.envs.actions.monitor_speed``; turning is never limited). ``null``: off."""
+    (``mrta.envs.actions.monitor_speed``; turning is never limited). ``null``: off; a margin
+    must be > 0, since a disc stopped exactly touching counts as a contact."""
 
 
 @dataclass(frozen=True)
