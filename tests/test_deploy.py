@@ -289,3 +289,6 @@ def test_runner_applies_the_scenarios_collision_monitor():
     capped = monitor_speed(v, w, plain.lidar, plain.scan_angles, 0.2, 0.005, 0.1)
     assert 0 < capped < v  # the policy drives on, the monitor slows it
     assert monitored.reset(pole, poses, goals) == (capped, w)
+    assert PolicyRunner(ACTOR, stop_distance=0.005).reset(pole, poses, goals) == (capped, w)
+    with pytest.raises(ValueError, match="stop_distance must be > 0"):
+        PolicyRunner(ACTOR, stop_distance=0.0)

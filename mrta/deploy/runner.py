@@ -151,9 +151,12 @@ class PolicyRunner:
         onnx_path: an actor written by ``scripts/export.py format=onnx``.
         robot: this robot's slot among the poses passed to ``reset`` and ``act``.
         scenario: the scenario dict, if the file has no ``mrta.scenario`` metadata.
+        stop_distance: a collision-monitor margin (m, > 0) instead of the scenario's
+            ``robots.stop_distance`` (None: the scenario's, which is off unless it was trained with one).
     """
 
-    def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None) -> None:
+    def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None,
+                 stop_distance: float | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
@@ -171,7 +174,10 @@ class PolicyRunner:
         r = self.spec["robots"]
         self.v_max, self.w_max = float(r["max_linear_speed"]), float(r["max_angular_speed"])
         self.v_rev = self.v_max if r.get("max_reverse_speed") is None else float(r["max_reverse_speed"])
-        self.radius, self.stop_distance = float(r["radius"]), r.get("stop_distance")
+        if stop_distance is not None and not stop_distance > 0:
+            raise ValueError(f"stop_distance must be > 0 (m), got {stop_distance}")
+        self.radius = float(r["radius"])
+        self.stop_distance = r.get("stop_distance") if stop_distance is None else float(stop_distance)
         """The collision monitor's disc and margin (``robots.stop_distance``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
