@@ -170,6 +170,8 @@ def test_eval_on_pymunk_reports_the_sim_to_sim_gap(tmp_path, capsys):
         (["policy=random", "backend=bullet"], "backend must be one of"),
         (["policy=random", "stage=two_robots"], "needs curriculum=NAME"),
         (["policy=random", "curriculum=default", "stage=nope"], "has stages"),
+        (["policy=random", "overrides.robots.stop_distance=0"], "robots.stop_distance must be null or > 0"),
+        (["policy=random", "overrides.robots.bogus=1"], "unknown key"),
     ],
 )
 def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, args, message):
@@ -177,6 +179,15 @@ def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, ar
     assert eval_main([*args, f"out={out}"]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_eval_overrides_change_the_scenario_and_are_reported(tmp_path):
+    out = tmp_path / "monitored"
+    args = ["policy=random", "overrides.robots.stop_distance=0.01", "episodes=2", "num_envs=2", "compile=false",
+            "plot_episodes=0", "gif_episodes=0", f"out={out}", "progress_bar=false"]
+    assert eval_main(args) == 0
+    assert json.loads((out / "report.json").read_text())["config"]["overrides"] == {"robots": {"stop_distance": 0.01}}
+    assert 'overrides={"robots": {"stop_distance": 0.01}}' in (out / "report.md").read_text().splitlines()[0]
 
 
 # -- export ------------------------------------------------------------------------------------

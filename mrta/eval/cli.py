@@ -202,8 +202,9 @@ def markdown(report: dict[str, Any]) -> str:
     c = report["config"]
     where = f"scenario={c['scenario']}" + (f" stage={c['stage']} ({c['curriculum']})" if c["stage"] else "")
     how = f" info={c['info']} quantize={c['quantize']}" if c["policy"] in BEHAVIORS else ""
+    extra = f" overrides={json.dumps(c['overrides'], sort_keys=True)}" if c.get("overrides") else ""
     lines = [f"# Evaluation: policy={c['policy']}{how} {where} protocol={c['protocol']} seed={c['seed']} "
-             f"backend={c['backend']}", ""]
+             f"backend={c['backend']}{extra}", ""]
     lines += ["| metric | value |", "| --- | ---: |"]
     lines += [f"| {k} | {_fmt(report[k])} |" for k in SUMMARY_KEYS]
     lines += ["", "Collisions by what was hit (robots' first collisions; driving into it / struck standing or moving away):", ""]
