@@ -51,8 +51,9 @@ def test_driving_straight_at_an_obstacle_stops_short_of_it(obstacle, backend):
     if backend == "pymunk":
         pytest.importorskip("pymunk")
     env = empty_env(robots={"stop_distance": 0.02}, observation={"lidar_bins": 90}, sim={"backend": backend})
-    robots = [(1.0, 2.5, 0.0)] + ([(1.9, 2.5, math.pi)] if obstacle.pop("robots_ahead", False) else [])
-    place(env, robots=robots, goals=[(4.0, 4.5)], **obstacle)
+    shapes = {k: v for k, v in obstacle.items() if k != "robots_ahead"}  # the parameter dict is shared: no pop
+    robots = [(1.0, 2.5, 0.0)] + ([(1.9, 2.5, math.pi)] if obstacle.get("robots_ahead") else [])
+    place(env, robots=robots, goals=[(4.0, 4.5)], **shapes)
     for _ in range(60):
         nxt = step(env, MAX, MID)
         assert not nxt["agents", "collision"].any()

@@ -177,7 +177,8 @@ class PolicyRunner:
         if stop_distance is not None and not stop_distance > 0:
             raise ValueError(f"stop_distance must be > 0 (m), got {stop_distance}")
         self.radius = float(r["radius"])
-        self.stop_distance = r.get("stop_distance") if stop_distance is None else float(stop_distance)
+        stop = r.get("stop_distance") if stop_distance is None else stop_distance
+        self.stop_distance = None if stop is None else float(stop)
         """The collision monitor's disc and margin (``robots.stop_distance``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
@@ -306,7 +307,7 @@ class PolicyRunner:
             return 0.0, 0.0
         v, w = self.twist(*self._policy(self.last_observation))
         if self.stop_distance is not None:  # the simulator's monitor on the scan the policy just read
-            v = monitor_speed(v, w, self.lidar, self.scan_angles, self.radius, float(self.stop_distance), self.dt)
+            v = monitor_speed(v, w, self.lidar, self.scan_angles, self.radius, self.stop_distance, self.dt)
         return v, w
 
     # -- observation and policy -----------------------------------------------------------------
