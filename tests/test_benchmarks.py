@@ -18,3 +18,15 @@ def test_bench_env_reports_every_mode():
     rows = [line.split("|")[1:-1] for line in out.stdout.splitlines()[2:]]
     assert [r[0].strip() for r in rows] == modes, out.stdout
     assert all(float(r[2].replace(",", "")) > 0 for r in rows), out.stdout
+
+
+def test_bench_step_parts_times_the_simulator_parts():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_step_parts.py"), "--size", "2", "--steps", "3",
+         "--repeats", "1", "--threads", "1", "--no-compile"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    parts = {line.split("|")[1].strip(" ."): line.split("|")[2] for line in out.stdout.splitlines()[3:]}
+    for part in ("_step", "world.lidar", "backend.integrate", "rewards", "_reset", "spawner.episode"):
+        assert float(parts[part]) > 0, out.stdout

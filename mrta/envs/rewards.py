@@ -110,7 +110,9 @@ def others_term(x: RewardInputs, *, scale: float = 0.5, floor: float = -10.0) ->
     eye = torch.eye(R, dtype=torch.bool, device=x.dist.device)
     valid = x.robot_active.unsqueeze(-1) & ~eye  # j is another active robot
     nd_t = torch.where(valid, nd, torch.inf)
-    j = nd_t.argmin(dim=1, keepdim=True)  # nearest other robot to each target
+    # nearest other robot to each target; argmin over the inner dimension of the transpose (the
+    # same index, several times faster on CPU than over dim 1)
+    j = nd_t.transpose(1, 2).contiguous().argmin(-1).unsqueeze(1)
     ratio = nd.gather(1, j).squeeze(1) / nd0.gather(1, j).squeeze(1).clamp_min(1e-6)
     r = (scale * torch.log10(ratio.clamp_min(1e-12))).clamp_min(floor)
     return torch.where(valid.any(1) & x.has_target, r, 0.0)

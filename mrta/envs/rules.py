@@ -22,6 +22,12 @@ class Claims(NamedTuple):
     """``[B, R]`` robots within tolerance of a goal another robot holds (and claiming none)."""
 
 
+def _last(x: Tensor) -> Tensor:
+    """``[B, R, G]`` as a contiguous ``[B, G, R]``: CPU ``argmin``/``argmax`` over a short inner
+    dimension are several times faster than over a strided one, with the same result."""
+    return x.transpose(1, 2).contiguous()
+
+
 def claim_goals(robots: Robots, goals: Goals, episode: Episode, moving: Tensor) -> Claims:
     """Each driving robot (``moving``, ``[B, R]``) claims the nearest unclaimed active goal within
     the episode's ``tolerance``; when two robots reach the same goal in the same step the closer
@@ -34,10 +40,10 @@ def claim_goals(robots: Robots, goals: Goals, episode: Episode, moving: Tensor) 
     choice = torch.where(free, dist, torch.inf).argmin(dim=-1)  # [B, R]
     wants = free.any(-1)
     pick = torch.nn.functional.one_hot(choice, G).bool() & wants.unsqueeze(-1)  # [B, R, G]
-    winner = torch.where(pick, dist, torch.inf).argmin(dim=1)  # [B, G]
+    winner = _last(torch.where(pick, dist, torch.inf)).argmin(-1)  # [B, G]
     claimed = wants & (winner.gather(1, choice) == torch.arange(R, device=robot_pos.device))
     won = pick & claimed.unsqueeze(-1)
-    owner = torch.where(won.any(1), won.float().argmax(1), goal_owner)
+    owner = torch.where(won.any(1), _last(won.float()).argmax(-1), goal_owner)
     return Claims(owner, claimed, within.any(-1) & ~claimed)
 
 
