@@ -25,6 +25,7 @@ class PartTimer:
 
     def __init__(self) -> None:
         self.total: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
         self._path: list[str] = []
 
     def wrap(self, owner, name: str, label: str) -> None:
@@ -40,6 +41,7 @@ class PartTimer:
                 return fn(*args, **kwargs)
             finally:
                 self.total[key] += time.perf_counter() - t
+                self.calls[key] += 1
                 self._path.pop()
 
         setattr(owner, name, timed)
@@ -76,13 +78,15 @@ def main() -> None:
 
     env.rollout(a.steps, break_when_any_done=False)  # warm-up: compilation, allocator
     out = env.rollout(a.steps, break_when_any_done=False)
-    walls, reused, parts = [], [], []
+    walls, reused, parts, resets = [], [], [], []
     for _ in range(a.repeats):
         timer.total.clear()
+        timer.calls.clear()
         t = time.perf_counter()
-        env.rollout(a.steps, break_when_any_done=False)
+        td = env.rollout(a.steps, break_when_any_done=False)
         walls.append(time.perf_counter() - t)
         parts.append(dict(timer.total))
+        resets.append((timer.calls["_reset"], int(td["next", "done"].sum())))
         t = time.perf_counter()
         env.rollout(a.steps, break_when_any_done=False, out=out)
         reused.append(time.perf_counter() - t)
@@ -90,7 +94,8 @@ def main() -> None:
     wall, total = walls[k], parts[k]
     per_step = lambda s: 1e3 * s / a.steps  # noqa: E731
     print(f"B = {a.size}, {a.steps} steps, {a.threads} threads: {a.size * a.steps / wall:,.0f} env-steps/s, "
-          f"{per_step(wall):.2f} ms per step (median of {a.repeats})")
+          f"{per_step(wall):.2f} ms per step (median of {a.repeats}); {resets[k][1]} episodes ended, "
+          f"{resets[k][0]} calls of _reset")
     print("| part | ms per step | share |")
     print("| --- | ---: | ---: |")
 
