@@ -5,8 +5,8 @@ does) with a timer around the environment's own stages, and prints each stage's 
 per rollout step (inclusive: a part's children are inside it) and its share of the wall clock.
 ``rest`` is what lies outside ``_step`` and ``_reset``: TorchRL's step and reset bookkeeping,
 the random actions and stacking the steps into the returned TensorDict; ``stacking`` is the
-rollout's time minus the same rollout written into a kept TensorDict (``out=``). The timers add
-about a microsecond per call (a few dozen calls per step). Usage:
+rollout's time minus the same rollout written into a kept TensorDict (``out=``). Each timed
+call adds one Python call around it (a few dozen per step). Usage:
 
     python benchmarks/bench_step_parts.py                  # B = 512, 100 steps, 2 threads
     python benchmarks/bench_step_parts.py --size 256 --steps 50 --threads 1
