@@ -104,18 +104,17 @@ def others_term(x: RewardInputs, *, scale: float = 0.5, floor: float = -10.0) ->
     """Eq. 7: ``max(0.5 log10(nd_t / nd_0), -10)``, nd = distance of the nearest other robot to
     this robot's nearest goal, now and at the episode start; 0 without other robots."""
     B, R, G = x.dist.shape
-    tgt = x.target.unsqueeze(1).expand(B, R, R)  # [b, j, i] = target of robot i
-    nd = x.dist.gather(2, tgt)  # [b, j, i]: robot j's distance to robot i's target
-    nd0 = x.dist0.gather(2, tgt)
+    # laid out [b, i, j] (robot i, other robot j), so the search over j runs along the
+    # contiguous last dimension
+    tgt = x.target.unsqueeze(-1).expand(B, R, R)  # [b, i, j] = target of robot i
+    nd = x.dist.transpose(1, 2).gather(1, tgt)  # [b, i, j]: robot j's distance to robot i's target
+    nd0 = x.dist0.transpose(1, 2).gather(1, tgt)
     eye = torch.eye(R, dtype=torch.bool, device=x.dist.device)
-    valid = x.robot_active.unsqueeze(-1) & ~eye  # j is another active robot
-    nd_t = torch.where(valid, nd, torch.inf)
-    # nearest other robot to each target; argmin over the inner dimension of the transpose (the
-    # same index, several times faster on CPU than over dim 1)
-    j = nd_t.transpose(1, 2).contiguous().argmin(-1).unsqueeze(1)
-    ratio = nd.gather(1, j).squeeze(1) / nd0.gather(1, j).squeeze(1).clamp_min(1e-6)
+    valid = x.robot_active.unsqueeze(1) & ~eye  # j is another active robot
+    j = torch.where(valid, nd, torch.inf).argmin(-1, keepdim=True)  # nearest other robot to each target
+    ratio = nd.gather(2, j).squeeze(2) / nd0.gather(2, j).squeeze(2).clamp_min(1e-6)
     r = (scale * torch.log10(ratio.clamp_min(1e-12))).clamp_min(floor)
-    return torch.where(valid.any(1) & x.has_target, r, 0.0)
+    return torch.where(valid.any(2) & x.has_target, r, 0.0)
 
 
 @register_reward_term("mover_gap")
