@@ -10,6 +10,8 @@ robots:
   max_linear_speed: 0.26        # m/s at action +1 (Waffle Pi limit)
   max_angular_speed: 1.82       # rad/s at action +1 (Waffle Pi limit)
   stop_distance: null           # collision monitor margin (m): linear speed capped short of the scan's returns; null: off
+  mover_shield: null            # mover shield horizon (s; privileged: true mover velocities): unsafe commands replaced; null: off
+  mover_shield_margin: 0.05     # free distance (m) to every mover a command must keep over the horizon to pass
 goals:
   slots: 4                      # goal slots (fixed for a run)
   count: 4                      # active goals (= robots in the paper)

@@ -30,6 +30,7 @@ from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
+from mrta.envs.shield import candidates, shield
 from mrta.envs.sim import World
 from mrta.envs.specs import env_specs
 from mrta.envs.stage_table import StageTable
@@ -64,6 +65,7 @@ class MultiRobotEnv(EnvBase):
         """The stage each arena's next reset draws (``set_stage``)."""
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
+        self._shield_grid = candidates(spec.robots.max_linear_speed, spec.robots.max_angular_speed, self.device)
         self.scan_angles = beam_angles(spec.lidar.beams, device=self.device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
         self.R, self.G = spec.robots.slots, spec.goals.slots
@@ -198,6 +200,10 @@ class MultiRobotEnv(EnvBase):
         w = self.world
         v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
         r = self.spec.robots
+        if r.mover_shield is not None:  # before the monitor, which still caps what the shield chose
+            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, w.robot_active & ~w.robot_done, r.radius,
+                              w.moving_discs(), w.static_shapes(), self._shield_grid, horizon=r.mover_shield,
+                              margin=r.mover_shield_margin, dt=self.spec.episode.control_period)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
             v = monitor_speed(v, omega, self.observer.lidar, self.scan_angles, r.radius, r.stop_distance,
                               self.spec.episode.control_period)

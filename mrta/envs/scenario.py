@@ -156,6 +156,10 @@ def _check_ranges(s: ScenarioSpec) -> None:
     stop = s.robots.stop_distance
     need(stop is None or stop > 0, "robots.stop_distance",
          f"must be null or > 0 (at 0 the disc may stop exactly touching, which is a contact), got {stop}")
+    shield = s.robots.mover_shield
+    need(shield is None or shield > 0, "robots.mover_shield", f"must be null or a horizon > 0 (s), got {shield}")
+    need(s.robots.mover_shield_margin >= 0, "robots.mover_shield_margin",
+         f"must be >= 0 (m), got {s.robots.mover_shield_margin}")
     non_negative = {
         "moving_obstacles.speed": s.moving_obstacles.speed_range[0],
         "lidar.range_min": s.lidar.range_min,

@@ -35,6 +35,13 @@ class Robots:
     grown by this margin, reaches no return of its last lidar scan within the control period
     (``mrta.envs.actions.monitor_speed``; turning is never limited). ``null``: off; a margin
     must be > 0, since a disc stopped exactly touching counts as a contact."""
+    mover_shield: float | None = None
+    """Mover shield horizon (s): each step, a command that would bring the robot within
+    ``mover_shield_margin`` of a moving obstacle extrapolated over this horizon is replaced by
+    the clearest of a fixed grid of commands (``mrta.envs.shield``). Privileged: it reads the
+    movers' true velocities. ``null``: off."""
+    mover_shield_margin: float = 0.05
+    """Mover shield: the free distance (m) a command must keep from every mover to pass unchanged."""
 
 
 @dataclass(frozen=True)
