@@ -292,3 +292,24 @@ def test_runner_applies_the_scenarios_collision_monitor():
     assert PolicyRunner(ACTOR, stop_distance=0.005).reset(pole, poses, goals) == (capped, w)
     with pytest.raises(ValueError, match="stop_distance must be > 0"):
         PolicyRunner(ACTOR, stop_distance=0.0)
+
+
+def test_runner_applies_the_mover_shield_to_tracked_movers():
+    from mrta.deploy.runner import open_actor, read_scenario, shield_command
+
+    spec = read_scenario(open_actor(ACTOR))
+    plain = PolicyRunner(ACTOR, scenario=spec)
+    empty = LaserScan(np.zeros(360), angle_min=0.0, angle_increment=2 * math.pi / 360, range_min=0.12, range_max=3.5)
+    poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
+    coming = np.array([[1.0, 0.6, 0.0, 0.2, 0.2]])  # from the right, 0.2 m off its disc, closing at 0.2 m/s
+    v, w = plain.reset(empty, poses, goals)
+    expected = shield_command(v, w, poses[0, :2], 0.0, coming, plain.lidar, plain.scan_angles, 3.5, 0.2,
+                              plain.v_max, plain.w_max, 1.0, 0.05, 0.1)
+    assert expected != (v, w)
+    shielded = PolicyRunner(ACTOR, mover_shield=1.0)
+    assert shielded.reset(empty, poses, goals, movers=coming) == expected
+    assert shielded.reset(empty, poses, goals, movers=np.zeros((0, 5))) == (v, w)  # nothing tracked: unchanged
+    with pytest.raises(ValueError, match="mover shield .* pass movers"):
+        shielded.reset(empty, poses, goals)
+    with pytest.raises(ValueError, match="mover_shield must be a horizon > 0"):
+        PolicyRunner(ACTOR, mover_shield=0.0)

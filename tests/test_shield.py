@@ -6,27 +6,30 @@ import pytest
 import torch
 from conftest import MID, empty_env, place, step
 
-from mrta.envs.physics import MovingDiscs, StaticShapes
+from mrta.envs.lidar import beam_angles
+from mrta.envs.physics import MovingDiscs
 from mrta.envs.scenario import ScenarioError, load_scenario
 from mrta.envs.shield import candidates, shield
 
 GRID = candidates(0.26, 1.82)
 
 
+ANGLES = beam_angles(360)
+
+
 def one_arena(mover_xy, mover_vel):
-    """One robot at (1, 2.5) facing +y in an empty 5 m arena with one mover of radius 0.2."""
+    """One robot at (1, 2.5) facing +y in an empty 5 m arena with one mover of radius 0.2; its
+    scan sees nothing within range (3.5 m)."""
     movers = MovingDiscs(torch.tensor([[mover_xy]]), torch.tensor([[mover_vel]]), torch.tensor([[0.2]]),
                          torch.tensor([[True]]), torch.zeros(1, 1, 2))
-    none = torch.zeros(1, 0)
-    statics = StaticShapes(torch.zeros(1, 0, 2), torch.zeros(1, 0, 2), none, none.bool(), torch.zeros(1, 0, 2),
-                           none, none.bool(), torch.tensor([5.0]))
-    return torch.tensor([[[1.0, 2.5]]]), torch.tensor([[math.pi / 2]]), movers, statics
+    return torch.tensor([[[1.0, 2.5]]]), torch.tensor([[math.pi / 2]]), movers
 
 
-def run(v, w, mover_xy, mover_vel, acting=True):
-    pos, yaw, movers, statics = one_arena(mover_xy, mover_vel)
+def run(v, w, mover_xy, mover_vel, acting=True, ranges=None):
+    pos, yaw, movers = one_arena(mover_xy, mover_vel)
+    ranges = torch.full((1, 1, 360), 3.5) if ranges is None else ranges
     return shield(torch.tensor([[v]]), torch.tensor([[w]]), pos, yaw, torch.tensor([[acting]]), 0.2, movers,
-                  statics, GRID, horizon=1.0, margin=0.05, dt=0.1)
+                  ranges, ANGLES, 3.5, GRID, horizon=1.0, margin=0.05, dt=0.1)
 
 
 def test_a_command_that_keeps_clear_of_the_movers_passes_unchanged():
@@ -37,13 +40,21 @@ def test_a_command_that_keeps_clear_of_the_movers_passes_unchanged():
 def test_standing_in_a_movers_path_is_replaced_by_a_way_out():
     v, w = run(0.0, 0.0, (1.55, 2.5), (-0.2, 0.0))  # 0.15 m apart, closing at 0.2 m/s
     assert v.item() != 0.0
-    pos, yaw, movers, statics = one_arena((1.55, 2.5), (-0.2, 0.0))
+    pos, yaw, movers = one_arena((1.55, 2.5), (-0.2, 0.0))
     from mrta.envs.shield import mover_clearance, paths
     own = mover_clearance(paths(pos[0], yaw[0], torch.zeros(1, 1), torch.zeros(1, 1), 10, 0.1), 0.2,
                           MovingDiscs(*(x[0:1] for x in movers)), 0.1)
     chosen = mover_clearance(paths(pos[0], yaw[0], v.view(1, 1), w.view(1, 1), 10, 0.1), 0.2,
                              MovingDiscs(*(x[0:1] for x in movers)), 0.1)
     assert own.item() < 0 < chosen.item()  # standing still it is hit within the horizon; the choice is clear
+
+
+def test_the_way_out_keeps_clear_of_what_the_scan_sees():
+    c = ANGLES.cos()
+    wall_behind = torch.where(c < 0, (0.25 / -c).clamp(max=3.5), torch.tensor(3.5)).view(1, 1, 360)  # 5 cm gap
+    coming = ((1.0, 3.1), (0.0, -0.2))  # a mover 0.2 m ahead (the robot faces +y), closing at 0.2 m/s
+    assert run(0.0, 0.0, *coming)[0].item() < 0  # it backs away ...
+    assert run(0.0, 0.0, *coming, ranges=wall_behind)[0].item() >= 0  # ... unless its scan shows a wall there
 
 
 def test_a_robot_that_is_not_acting_is_left_alone():
@@ -68,3 +79,37 @@ def test_off_by_default_and_bad_values_are_named():
         load_scenario("full", robots={"mover_shield": 0.0})
     with pytest.raises(ScenarioError, match="robots.mover_shield_margin"):
         load_scenario("full", robots={"mover_shield_margin": -0.1})
+
+
+def test_numpy_runner_matches_the_simulator():
+    from mrta.deploy.runner import shield_command
+    from mrta.envs.shield import mover_clearance, paths, scan_clearance
+
+    g = torch.Generator().manual_seed(0)
+    n = 64
+    pos = 1.0 + 3.0 * torch.rand(n, 1, 2, generator=g)
+    yaw = 6.3 * torch.rand(n, 1, generator=g)
+    mov = pos.squeeze(1).unsqueeze(1) + 0.5 * (torch.rand(n, 2, 2, generator=g) - 0.5)  # two movers close by
+    vel = 0.4 * (torch.rand(n, 2, 2, generator=g) - 0.5)
+    movers = MovingDiscs(mov, vel, torch.full((n, 2), 0.2), torch.ones(n, 2, dtype=torch.bool), torch.zeros(n, 2, 2))
+    ranges = 0.3 + 3.3 * torch.rand(n, 1, 360, generator=g)
+    v, w = 0.26 * torch.rand(n, 1, generator=g), 3.64 * (torch.rand(n, 1, generator=g) - 0.5)
+    ours = shield(v, w, pos, yaw, torch.ones(n, 1, dtype=torch.bool), 0.2, movers, ranges, ANGLES, 3.5, GRID,
+                  horizon=1.0, margin=0.05, dt=0.1)
+
+    def score(i, cv, cw):  # the objective the shield maximises, for one robot and command
+        p = paths(pos[i], yaw[i], torch.tensor([[cv]]), torch.tensor([[cw]]), 10, 0.1)
+        m = MovingDiscs(*(x[i:i + 1] for x in movers))
+        return min(mover_clearance(p, 0.2, m, 0.1).item(),
+                   scan_clearance(p, pos[i], yaw[i], ranges[i], ANGLES, 3.5, 0.2).item())
+
+    changed = 0
+    for i in range(n):
+        tracks = torch.cat((mov[i], vel[i], torch.full((2, 1), 0.2)), -1).double().numpy()
+        theirs = shield_command(float(v[i, 0]), float(w[i, 0]), pos[i, 0].double().numpy(), float(yaw[i, 0]), tracks,
+                                ranges[i, 0].double().numpy(), ANGLES.double().numpy(), 3.5, 0.2, 0.26, 1.82,
+                                1.0, 0.05, 0.1)
+        mine = (ours[0][i, 0].item(), ours[1][i, 0].item())
+        changed += mine != (v[i, 0].item(), w[i, 0].item())
+        assert theirs == pytest.approx(mine, abs=1e-6) or score(i, *theirs) == pytest.approx(score(i, *mine), abs=1e-4)
+    assert changed > n // 4  # most of these robots needed the shield

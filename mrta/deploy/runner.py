@@ -13,7 +13,8 @@ the time since the start, the goal masks and "claimed" flags, and (for a policy 
 ``observation.movers``) the nearest tracked moving obstacles in the robot's frame. Goal claims are tracked from the
 poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
 claims the nearest one and parks there); a parked robot gets ``(0, 0)``. A scenario with
-``robots.stop_distance`` passes the linear command through the simulator's collision monitor.
+``robots.stop_distance`` passes the linear command through the simulator's collision monitor,
+one with ``robots.mover_shield`` through its mover shield first (reading ``movers``).
 
 Only numpy and onnxruntime are imported (no torch). The scenario parameters the observation
 needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
@@ -107,6 +108,38 @@ def monitor_speed(v: float, omega: float, ranges: np.ndarray, angles: np.ndarray
     return max(v, -limit) if v < 0 else min(v, limit)
 
 
+def shield_command(v: float, w: float, pos: np.ndarray, yaw: float, tracks: np.ndarray, ranges: np.ndarray,
+                   angles: np.ndarray, range_max: float, radius: float, v_max: float, w_max: float,
+                   horizon: float, margin: float, dt: float) -> tuple[float, float]:
+    """One robot's ``mrta.envs.shield.shield`` (the simulator's mover shield): ``(v, w)`` unless
+    holding it for ``horizon`` s brings the disc within ``margin`` of a tracked mover ``tracks``
+    ``[n, 5]`` (x, y, vx, vy, radius) going straight on, else the candidate (the command, then
+    speeds ``{-1, -1/2, 0, 1/2, 1}`` times ``v_max`` by ``w_max``) keeping the largest clearance
+    from the movers and the returns of ``ranges`` (bearings ``angles``) held still."""
+    if len(tracks) == 0:
+        return v, w
+    steps = max(1, round(horizon / dt))
+    f = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+    grid = np.stack(np.meshgrid(f * v_max, f * w_max, indexing="ij"), -1).reshape(-1, 2)
+    cand = np.concatenate((np.array([[v, w]]), grid))  # [1 + K, 2], the command first
+    t = np.arange(steps)
+    heading = yaw + cand[:, 1:] * (dt * (t + 0.5))  # [1 + K, T], mid-period
+    step = cand[:, :1] * dt
+    p = pos + np.stack((np.cumsum(step * np.cos(heading), 1), np.cumsum(step * np.sin(heading), 1)), -1)
+    m = tracks[:, None, :2] + tracks[:, None, 2:4] * (dt * (t + 1))[None, :, None]  # [n, T, 2]
+    gap = np.linalg.norm(p[:, :, None] - m.transpose(1, 0, 2)[None], axis=-1) - tracks[:, 4] - radius
+    to_movers = gap.min(axis=(1, 2))
+    if to_movers[0] >= margin:
+        return v, w
+    seen = (ranges > 0) & (ranges < range_max - 1e-4)
+    b = yaw + angles[seen]
+    points = pos + ranges[seen, None] * np.stack((np.cos(b), np.sin(b)), -1)  # [L', 2]
+    to_scan = (np.linalg.norm(p[:, :, None] - points[None, None], axis=-1).min(axis=(1, 2)) - radius
+               if len(points) else np.full(len(cand), np.inf))
+    best = int(np.argmax(np.minimum(to_movers, to_scan)))  # ties: the command itself first
+    return float(cand[best, 0]), float(cand[best, 1])
+
+
 class ScanResampler:
     """A scan of any beam count and angle convention to the policy's beams (nearest reading by
     angle, then min-pooled to its bins), with ROS range conventions mapped to the simulator's:
@@ -153,10 +186,13 @@ class PolicyRunner:
         scenario: the scenario dict, if the file has no ``mrta.scenario`` metadata.
         stop_distance: a collision-monitor margin (m, > 0) instead of the scenario's
             ``robots.stop_distance`` (None: the scenario's, which is off unless it was trained with one).
+        mover_shield: a mover-shield horizon (s, > 0) instead of the scenario's
+            ``robots.mover_shield`` (None: the scenario's, off by default); ``act`` then needs the
+            tracked ``movers``.
     """
 
     def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None,
-                 stop_distance: float | None = None) -> None:
+                 stop_distance: float | None = None, mover_shield: float | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
@@ -180,6 +216,12 @@ class PolicyRunner:
         stop = r.get("stop_distance") if stop_distance is None else stop_distance
         self.stop_distance = None if stop is None else float(stop)
         """The collision monitor's disc and margin (``robots.stop_distance``; None: off)."""
+        if mover_shield is not None and not mover_shield > 0:
+            raise ValueError(f"mover_shield must be a horizon > 0 (s), got {mover_shield}")
+        shield = r.get("mover_shield") if mover_shield is None else mover_shield
+        self.mover_shield = None if shield is None else float(shield)
+        """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
+        self.shield_margin = float(r.get("mover_shield_margin", 0.05))
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
@@ -218,14 +260,19 @@ class PolicyRunner:
         radius in the poses' frame) as ``mrta.envs.observation.tracked_movers`` computes them."""
         K = self.tracked
         feat, mask = np.zeros((K, 4)), np.zeros(K, dtype=bool)
-        if K == 0:
+        self.tracks = np.zeros((0, 5))
+        if K == 0 and self.mover_shield is None:
             return feat, mask
         if movers is None:
-            raise ValueError(f"this policy reads {K} tracked moving obstacles (observation.movers): "
-                             "pass movers=[n, 5] (x, y, vx, vy, radius; n may be 0)")
+            needs = (f"this policy reads {K} tracked moving obstacles (observation.movers)" if K
+                     else "the mover shield (mover_shield) reads the tracked moving obstacles")
+            raise ValueError(f"{needs}: pass movers=[n, 5] (x, y, vx, vy, radius; n may be 0)")
         tracks = np.asarray(movers, np.float64)
         if tracks.ndim != 2 or tracks.shape[1] != 5:
             raise ValueError(f"movers must be [n, 5] (x, y, vx, vy, radius), got shape {list(tracks.shape)}")
+        self.tracks = tracks
+        if K == 0:
+            return feat, mask
         rel = tracks[:, :2] - pos[self.robot]
         dist = np.linalg.norm(rel, axis=-1)
         seen = np.flatnonzero(dist - tracks[:, 4] <= self.reach)
@@ -242,6 +289,7 @@ class PolicyRunner:
         return its first command, as ``act``."""
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
         self.mover_obs = self._movers(pos, yaw, movers)
+        self.pose = pos[self.robot], float(yaw[self.robot])
         dist, bearing = self._polar(pos, yaw, gpos)
         valid = ract[:, None] & gact[None, :]
         self.owner = np.full(self.G, -1)
@@ -286,6 +334,7 @@ class PolicyRunner:
             raise ValueError("the number of robots and goals is fixed for an episode: call reset() to change it")
         self.steps += 1
         self.mover_obs = self._movers(pos, yaw, movers)
+        self.pose = pos[self.robot], float(yaw[self.robot])
         dist, bearing = self._polar(pos, yaw, gpos)
         self._claim(dist)
         valid = ract[:, None] & gact[None, :]
@@ -306,6 +355,9 @@ class PolicyRunner:
         if self.done[self.robot]:
             return 0.0, 0.0
         v, w = self.twist(*self._policy(self.last_observation))
+        if self.mover_shield is not None:  # the simulator's shield, before its monitor
+            v, w = shield_command(v, w, *self.pose, self.tracks, self.lidar, self.scan_angles, self.resample.range_max,
+                                  self.radius, self.v_max, self.w_max, self.mover_shield, self.shield_margin, self.dt)
         if self.stop_distance is not None:  # the simulator's monitor on the scan the policy just read
             v = monitor_speed(v, w, self.lidar, self.scan_angles, self.radius, self.stop_distance, self.dt)
         return v, w

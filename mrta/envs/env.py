@@ -202,7 +202,8 @@ class MultiRobotEnv(EnvBase):
         r = self.spec.robots
         if r.mover_shield is not None:  # before the monitor, which still caps what the shield chose
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, w.robot_active & ~w.robot_done, r.radius,
-                              w.moving_discs(), w.static_shapes(), self._shield_grid, horizon=r.mover_shield,
+                              w.moving_discs(), self.observer.lidar, self.scan_angles, self.spec.lidar.range_max,
+                              self._shield_grid, horizon=r.mover_shield,
                               margin=r.mover_shield_margin, dt=self.spec.episode.control_period)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
             v = monitor_speed(v, omega, self.observer.lidar, self.scan_angles, r.radius, r.stop_distance,

@@ -38,8 +38,9 @@ class Robots:
     mover_shield: float | None = None
     """Mover shield horizon (s): each step, a command that would bring the robot within
     ``mover_shield_margin`` of a moving obstacle extrapolated over this horizon is replaced by
-    the clearest of a fixed grid of commands (``mrta.envs.shield``). Privileged: it reads the
-    movers' true velocities. ``null``: off."""
+    the clearest of a fixed grid of commands against the movers and the robot's last scan
+    (``mrta.envs.shield``). It reads the movers' true positions and velocities, which a robot
+    gets from a tracker. ``null``: off."""
     mover_shield_margin: float = 0.05
     """Mover shield: the free distance (m) a command must keep from every mover to pass unchanged."""
 

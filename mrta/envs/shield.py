@@ -1,15 +1,16 @@
-"""The mover shield: a privileged safety filter between the policy and the robots.
+"""The mover shield: a safety filter between the policy and the robots.
 
 Each step it rolls every acting robot's command forward over a short horizon, holding it
 constant, against the moving obstacles extrapolated at their current velocities. A command
 whose disc stays ``margin`` clear of every mover over the horizon passes unchanged; otherwise
 the robot takes the candidate command (a fixed 5 x 5 grid of forward, stopped and reverse
 speeds by left, straight and right turns, the policy's own command first) that keeps the
-largest clearance from movers, static obstacles and walls over the same horizon.
+largest clearance over the same horizon from the movers and from the returns of its own last
+scan (held still: static obstacles, walls, other robots).
 
-It reads the true positions and velocities of the moving obstacles (like the privileged
-classical baselines); on a real robot they would come from a tracker. It measures how many of
-the collisions with moving obstacles a policy could have avoided by reacting to them.
+Its inputs are what a robot has: its pose, its scan, and the moving obstacles' positions and
+velocities, which on a robot come from a tracker (the ``observation.movers`` tracks); the
+simulator gives it the true ones.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import torch
 from torch import Tensor
 
 from mrta.envs.geometry import masked_min
-from mrta.envs.physics import MovingDiscs, StaticShapes, static_gap
+from mrta.envs.physics import MovingDiscs
 
 
 def candidates(v_max: float, w_max: float, device: torch.device | str = "cpu") -> Tensor:
@@ -48,13 +49,28 @@ def mover_clearance(p: Tensor, radius: float, movers: MovingDiscs, dt: float) ->
     return masked_min(gap, movers.active[:, None, None, :]).amin(-1)
 
 
+def scan_clearance(p: Tensor, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: Tensor, range_max: float,
+                   radius: float) -> Tensor:
+    """``[N, K]`` smallest free distance from discs moving along ``p`` ``[N, K, T, 2]`` to the
+    returns of the robots' scans ``ranges`` ``[N, L]`` (bearings ``angles`` ``[L]`` from the
+    heading ``yaw`` ``[N]`` at ``pos`` ``[N, 2]``), held still; readings of 0 or at ``range_max``
+    return nothing."""
+    N, K, T, _ = p.shape
+    bearing = yaw.unsqueeze(-1) + angles  # [N, L]
+    points = pos.unsqueeze(1) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
+    seen = (ranges > 0) & (ranges < range_max - 1e-4)
+    d = (p.reshape(N, K * T, 1, 2) - points.unsqueeze(1)).norm(dim=-1)  # [N, K * T, L]
+    return masked_min(d, seen.unsqueeze(1)).view(N, K, T).amin(-1) - radius
+
+
 def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radius: float,
-           movers: MovingDiscs, statics: StaticShapes, grid: Tensor, *, horizon: float, margin: float,
-           dt: float) -> tuple[Tensor, Tensor]:
+           movers: MovingDiscs, ranges: Tensor, angles: Tensor, range_max: float, grid: Tensor, *,
+           horizon: float, margin: float, dt: float) -> tuple[Tensor, Tensor]:
     """The commands ``v``, ``w`` ``[B, R]`` of the ``acting`` robots after the shield (see the
-    module): unchanged where the robot's own command keeps ``margin`` from every mover for
-    ``horizon`` seconds, else the clearest of the policy's command and ``grid`` ``[K, 2]``.
-    The candidates are only rolled out for the robots that need them."""
+    module), with their scans ``ranges`` ``[B, R, L]`` at ``angles`` ``[L]``: unchanged where
+    the robot's own command keeps ``margin`` from every mover for ``horizon`` seconds, else the
+    clearest of the policy's command and ``grid`` ``[K, 2]``. The candidates are only rolled out
+    for the robots that need them."""
     steps = max(1, round(horizon / dt))
     B, R = v.shape
     env = torch.arange(B, device=v.device).repeat_interleave(R)
@@ -67,11 +83,11 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     n, K = idx.numel(), grid.shape[0]
     cand_v = torch.cat((v.reshape(-1)[idx, None], grid[:, 0].expand(n, K)), -1)  # [n, 1 + K]
     cand_w = torch.cat((w.reshape(-1)[idx, None], grid[:, 1].expand(n, K)), -1)
-    p = paths(pos.reshape(-1, 2)[idx], yaw.reshape(-1)[idx], cand_v, cand_w, steps, dt)  # [n, 1 + K, T, 2]
+    pos_n, yaw_n = pos.reshape(-1, 2)[idx], yaw.reshape(-1)[idx]
+    p = paths(pos_n, yaw_n, cand_v, cand_w, steps, dt)  # [n, 1 + K, T, 2]
     to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx] for x in own_movers)), dt)
-    shapes = StaticShapes(*(x[env[idx]] for x in statics))
-    to_statics = static_gap(p.reshape(n, -1, 2), shapes).view(p.shape[:3]).amin(-1) - radius
-    best = torch.minimum(to_movers, to_statics).argmax(-1, keepdim=True)  # ties: the policy's own first
+    to_scan = scan_clearance(p, pos_n, yaw_n, ranges.reshape(B * R, -1)[idx], angles, range_max, radius)
+    best = torch.minimum(to_movers, to_scan).argmax(-1, keepdim=True)  # ties: the policy's own first
     v = v.reshape(-1).index_put((idx,), cand_v.gather(-1, best).squeeze(-1)).view(B, R)
     w = w.reshape(-1).index_put((idx,), cand_w.gather(-1, best).squeeze(-1)).view(B, R)
     return v, w
