@@ -59,6 +59,9 @@ class StageTable:
             "robots.max_linear_speed": (stage.robots.max_linear_speed, base.robots.max_linear_speed),
             "robots.max_angular_speed": (stage.robots.max_angular_speed, base.robots.max_angular_speed),
             "robots.max_reverse_speed": (stage.robots.max_reverse_speed, base.robots.max_reverse_speed),
+            "robots.stop_distance": (stage.robots.stop_distance, base.robots.stop_distance),
+            "robots.mover_shield": (stage.robots.mover_shield, base.robots.mover_shield),
+            "robots.mover_shield_margin": (stage.robots.mover_shield_margin, base.robots.mover_shield_margin),
             "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
             "sim": (stage.sim, base.sim),
         }
