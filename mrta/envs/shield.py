@@ -73,11 +73,10 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     for the robots that need them."""
     steps = max(1, round(horizon / dt))
     B, R = v.shape
-    env = torch.arange(B, device=v.device).repeat_interleave(R)
     own = paths(pos.reshape(-1, 2), yaw.reshape(-1), v.reshape(-1, 1), w.reshape(-1, 1), steps, dt)
-    own_movers = MovingDiscs(*(x[env] for x in movers))
-    unsafe = acting.reshape(-1) & (mover_clearance(own, radius, own_movers, dt)[:, 0] < margin)
-    idx = unsafe.nonzero().squeeze(-1)  # robots, flat over [B * R]
+    own = own.view(B, R, steps, 2)  # each arena's robots as the candidates of one row: no copy of the movers
+    unsafe = acting & (mover_clearance(own, radius, movers, dt) < margin)
+    idx = unsafe.view(-1).nonzero().squeeze(-1)  # robots, flat over [B * R]
     if idx.numel() == 0:
         return v, w
     n, K = idx.numel(), grid.shape[0]
@@ -85,7 +84,7 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     cand_w = torch.cat((w.reshape(-1)[idx, None], grid[:, 1].expand(n, K)), -1)
     pos_n, yaw_n = pos.reshape(-1, 2)[idx], yaw.reshape(-1)[idx]
     p = paths(pos_n, yaw_n, cand_v, cand_w, steps, dt)  # [n, 1 + K, T, 2]
-    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx] for x in own_movers)), dt)
+    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx // R] for x in movers)), dt)
     to_scan = scan_clearance(p, pos_n, yaw_n, ranges.reshape(B * R, -1)[idx], angles, range_max, radius)
     best = torch.minimum(to_movers, to_scan).argmax(-1, keepdim=True)  # ties: the policy's own first
     v = v.reshape(-1).index_put((idx,), cand_v.gather(-1, best).squeeze(-1)).view(B, R)
