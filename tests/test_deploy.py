@@ -247,6 +247,8 @@ def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
         ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o4.bag'}"], "same kind of bag"),
         ([f"bag={tmp_path / 'untracked'}", f"policy={mover_actor}", f"out={tmp_path / 'o5'}", "robots=[tb3_0]"],
          "no topic /tb3_0/tracked_obstacles: the policy reads tracked moving obstacles"),
+        ([f"bag={tmp_path / 'untracked'}", f"policy={ACTOR}", f"out={tmp_path / 'o7'}", "robots=[tb3_0]", "mover_shield=1"],
+         "no topic /tb3_0/tracked_obstacles: the mover shield reads tracked moving obstacles"),
         ([f"bag={tmp_path / 'b'}", f"policy={mover_actor}", f"out={tmp_path / 'o6'}", "robots=[tb3_0]", "tracks=/"],
          "tracks must name a topic"),
     ]
@@ -313,3 +315,35 @@ def test_runner_applies_the_mover_shield_to_tracked_movers():
         shielded.reset(empty, poses, goals)
     with pytest.raises(ValueError, match="mover_shield must be a horizon > 0"):
         PolicyRunner(ACTOR, mover_shield=0.0)
+
+
+def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
+    """``stop_distance=``/``mover_shield=``: the replayed commands are those of runners with the
+    monitor and the shield reading the bag's tracks, and they change some of the policy's."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    steps, robots = episodes[0], [f"tb3_{i}" for i in range(4)]
+    write_bag(tmp_path / "episode", steps, robots)
+    script = str(ROOT / "scripts" / "replay_bag.py")
+    res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
+                          f"out={tmp_path / 'out'}", f"robots=[{','.join(robots)}]", "stop_distance=0.1",
+                          "mover_shield=3.0"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    sent: dict[str, list] = {f"/{ns}/cmd_vel": [] for ns in robots}
+    with AnyReader([tmp_path / "out"]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            sent[conn.topic].append((msg.linear.x, msg.angular.z))
+    runners = [PolicyRunner(ACTOR, robot=i, stop_distance=0.1, mover_shield=3.0) for i in range(4)]  # wide: both act
+    changed = 0
+    for k, st in enumerate(steps):
+        for i, ns in enumerate(robots):
+            step = runners[i].reset if k == 0 else runners[i].act
+            expected = step(lds01(st.ranges[i], 3.5), st.poses, st.goals, movers=st.movers)
+            np.testing.assert_allclose(sent[f"/{ns}/cmd_vel"][k], expected, atol=1e-6, err_msg=f"{ns} step {k}")
+            changed += not np.allclose(expected, st.commands[i], atol=1e-6)
+    assert changed > 0
+    res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
+                          f"out={tmp_path / 'o2'}", "mover_shield=0"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "mover_shield must be > 0" in res.stderr and not (tmp_path / "o2").exists()

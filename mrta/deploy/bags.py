@@ -183,13 +183,16 @@ class Replayed:
 
 
 def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list[str] | None = None,
-           goals: np.ndarray | None = None, tracks: str = "tracked_obstacles") -> Replayed:
+           goals: np.ndarray | None = None, tracks: str = "tracked_obstacles", stop_distance: float | None = None,
+           mover_shield: float | None = None) -> Replayed:
     """Run the policy over a recorded bag and write its commands to the new bag ``out``.
 
     ``robots``: the namespaces in slot order (``None``: ``[""]``, the topics ``/scan`` and
     ``/odom`` of one robot). ``tracks``: the topic of each robot's moving-obstacle tracks
     (``obstacle_detector/Obstacles`` in the odometry frame) under its namespace, or one shared
-    by the team if absolute (``/...``); read only for a policy trained with ``observation.movers``.
+    by the team if absolute (``/...``); read only for a policy trained with ``observation.movers``
+    or with the mover shield on. ``stop_distance``, ``mover_shield``: the collision monitor's
+    margin and the mover shield's horizon (``PolicyRunner``'s; None: the policy's scenario's).
     A control step runs every ``episode.control_period`` from the first scan of the first robot
     once every robot has a scan, a pose (and tracks); each robot uses its latest scan (and
     tracks) and every robot's latest pose at that time.
@@ -197,12 +200,13 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
     from rosbags.highlevel import AnyReader
 
     robots = [""] if robots is None else list(robots)
-    runners = [PolicyRunner(policy, robot=i) for i in range(len(robots))]
+    runners = [PolicyRunner(policy, robot=i, stop_distance=stop_distance, mover_shield=mover_shield)
+               for i in range(len(robots))]
     period_ns = round(runners[0].dt * 1e9)
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
     odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}
     track_topics: dict[str, list[int]] = {}
-    if runners[0].tracked:
+    if runners[0].tracked or runners[0].mover_shield is not None:
         for i, ns in enumerate(robots):
             track_topics.setdefault(topic(ns, tracks), []).append(i)
     seen_tracks: list[np.ndarray | None] = [None] * len(robots) if track_topics else [np.zeros((0, 5))] * len(robots)
@@ -225,8 +229,9 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
         raise ValueError(f"bag {path} has no topic {missing[0]} (topics: {sorted(found)})")
     missing = sorted(set(track_topics) - found)
     if missing:
-        raise ValueError(f"bag {path} has no topic {missing[0]}: the policy reads tracked moving obstacles "
-                         f"(observation.movers); record a tracker's {TRACKS} there or pass tracks=TOPIC")
+        reader_of = "the policy reads" if runners[0].tracked else "the mover shield reads"
+        raise ValueError(f"bag {path} has no topic {missing[0]}: {reader_of} tracked moving obstacles "
+                         f"(observation.movers, mover_shield); record a tracker's {TRACKS} there or pass tracks=TOPIC")
     if goal_xy is None and "/goals" not in found:
         raise ValueError(f"bag {path} has no /goals topic: pass goals=[[x, y], ...]")
     with AnyReader([path], default_typestore=store) as reader, BagWriter(out) as writer:
@@ -287,11 +292,18 @@ class ReplayConfig:
     tracks: str = "tracked_obstacles"
     """Each robot's moving-obstacle tracks (``obstacle_detector/Obstacles``, odometry frame) under its
     namespace, or a topic shared by the team if absolute (``/tracks``); read only by a policy
-    trained with ``observation.movers``."""
+    trained with ``observation.movers`` or with the mover shield on."""
+    stop_distance: float | None = None
+    """The collision monitor's margin (m): the linear command capped short of the scan's returns;
+    default: the policy's scenario's ``robots.stop_distance``."""
+    mover_shield: float | None = None
+    """The mover shield's horizon (s): commands that would come near a tracked mover replaced;
+    default: the policy's scenario's ``robots.mover_shield``."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]] [tracks=TOPIC]``"""
+    """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]] [tracks=TOPIC]
+    [stop_distance=M] [mover_shield=S]``"""
     import sys
 
     from mrta.config import ConfigError, build, cli_args, parse_overrides
@@ -316,7 +328,12 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"goals must be a list of [x, y] pairs, got {cfg.goals!r}")
         if not cfg.tracks.strip("/"):
             raise ConfigError(f"tracks must name a topic, got {cfg.tracks!r}")
-        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks)
+        for key in ("stop_distance", "mover_shield"):
+            value = getattr(cfg, key)
+            if value is not None and not value > 0:  # the builder has checked it is a number
+                raise ConfigError(f"{key} must be > 0, got {value!r}")
+        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
+                      stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield)
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2
