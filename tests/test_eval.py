@@ -346,6 +346,26 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
 
 
+def test_paired_comparison_splits_the_makespan_by_allocation():
+    """Same robot on every goal in both runs or not: the makespan ratio of each group, and each
+    run's mean time of its first, second, ... claim."""
+    from mrta.eval.compare import paired
+
+    def rec(i, goals, arrivals):
+        return {"index": i, "layout_seed": i, "success": True, "makespan": max(arrivals), "claimed_goal": goals,
+                "arrival_time": arrivals}
+
+    a = [rec(0, [0, 1], [2.0, 4.0]), rec(1, [1, 0], [1.0, 9.0]), rec(2, [0, 1], [3.0, 6.0])]
+    b = [rec(0, [0, 1], [2.0, 4.0]), rec(1, [0, 1], [3.0, 3.0]), rec(2, [0, 1], [3.0, 3.0])]
+    out = paired(a, b)
+    assert out["same_allocation"] == 2  # episodes 0 and 2
+    assert out["makespan_ratio_same_allocation"] == pytest.approx((4.0 + 6.0) / (4.0 + 3.0))
+    assert out["makespan_ratio_other_allocation"] == pytest.approx(9.0 / 3.0)
+    assert out["claim_times_a"] == pytest.approx([2.0, 19.0 / 3.0]) and out["claim_times_b"] == pytest.approx([8 / 3, 10 / 3])
+    older = [{k: v for k, v in r.items() if k != "claimed_goal"} for r in a]  # records without the claims
+    assert "same_allocation" not in paired(older, b)
+
+
 def test_timeout_kinds_collision_breakdown_and_driving_direction():
     from mrta.eval.metrics import collision_breakdown, driving_direction, timeout_kind
 

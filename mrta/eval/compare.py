@@ -4,7 +4,10 @@ Reads each directory's ``episodes.jsonl`` (written by ``scripts/eval.py``), matc
 index and layout seed (two runs of the same ``seed`` and ``episodes`` hold the same episodes),
 and prints: success of each and the paired difference ``a - b`` with a 95% bootstrap interval
 over episodes; on the episodes both succeed in, the makespan ratio ``mean(a) / mean(b)`` with
-its paired bootstrap interval. Exit status 2 on a missing file or episodes that do not match.
+its paired bootstrap interval, and the same ratio split by allocation: on the episodes that end
+with every goal claimed by the same robot in both runs and on the others, with each run's mean
+time of its first, second, ... goal claim (where the makespan goes: driving or allocation).
+Exit status 2 on a missing file or episodes that do not match.
 """
 
 from __future__ import annotations
@@ -57,12 +60,38 @@ def paired(a: list[dict[str, Any]], b: list[dict[str, Any]], *, resamples: int =
         "makespan_a": None, "makespan_b": None, "makespan_ratio": None, "makespan_ratio_ci95": None,
     }
     if both:
-        ma = np.array([ka[k]["makespan"] for k in both])
-        mb = np.array([kb[k]["makespan"] for k in both])
-        j = rng.integers(0, len(both), size=(resamples, len(both)))
-        ratios = ma[j].mean(1) / mb[j].mean(1)
-        out.update(makespan_a=float(ma.mean()), makespan_b=float(mb.mean()), makespan_ratio=float(ma.mean() / mb.mean()),
-                   makespan_ratio_ci95=[float(x) for x in np.quantile(ratios, [0.025, 0.975])])
+        ratio, ci = makespan_ratio(ka, kb, both, rng, resamples)
+        out.update(makespan_a=float(np.mean([ka[k]["makespan"] for k in both])),
+                   makespan_b=float(np.mean([kb[k]["makespan"] for k in both])), makespan_ratio=ratio, makespan_ratio_ci95=ci)
+    if both and all("claimed_goal" in r and "arrival_time" in r for r in (*ka.values(), *kb.values())):
+        out.update(by_allocation(ka, kb, both, rng, resamples))
+    return out
+
+
+def makespan_ratio(ka: dict, kb: dict, keys: list, rng: np.random.Generator, resamples: int) -> tuple[float | None, list | None]:
+    """``mean(a) / mean(b)`` of the makespans of the episodes ``keys`` and its paired 95% bootstrap
+    interval; None for no episodes."""
+    if not keys:
+        return None, None
+    ma = np.array([ka[k]["makespan"] for k in keys])
+    mb = np.array([kb[k]["makespan"] for k in keys])
+    j = rng.integers(0, len(keys), size=(resamples, len(keys)))
+    ratios = ma[j].mean(1) / mb[j].mean(1)
+    return float(ma.mean() / mb.mean()), [float(x) for x in np.quantile(ratios, [0.025, 0.975])]
+
+
+def by_allocation(ka: dict, kb: dict, both: list, rng: np.random.Generator, resamples: int) -> dict[str, Any]:
+    """On the episodes ``both`` runs succeed in: how many end with the same robot on every goal,
+    the makespan ratio on those and on the rest, and each run's mean time of its k-th goal claim."""
+    same = [k for k in both if ka[k]["claimed_goal"] == kb[k]["claimed_goal"]]
+    other = [k for k in both if ka[k]["claimed_goal"] != kb[k]["claimed_goal"]]
+    out: dict[str, Any] = {"same_allocation": len(same)}
+    for name, keys in (("same_allocation", same), ("other_allocation", other)):
+        out[f"makespan_ratio_{name}"], out[f"makespan_ratio_{name}_ci95"] = makespan_ratio(ka, kb, keys, rng, resamples)
+    for name, runs in (("a", ka), ("b", kb)):
+        claims = [sorted(t for t in runs[k]["arrival_time"] if t is not None) for k in both]
+        ranks = max(len(c) for c in claims)
+        out[f"claim_times_{name}"] = [float(np.mean([c[i] for c in claims if len(c) > i])) for i in range(ranks)]
     return out
 
 
