@@ -6,9 +6,12 @@ rclpy, sensor_msgs, nav_msgs and geometry_msgs; pip cannot install them).
 
 Subscribes to this robot's ``/<ns>/scan``, every team-mate's ``/<ns>/odom`` (poses in one shared
 frame) and ``/goals`` (``geometry_msgs/PoseArray``), and, for a policy trained with
-``observation.movers``, the moving obstacles' tracks on ``/<ns>/tracked_obstacles`` (``--tracks``;
+``observation.movers`` or run with ``--mover-shield``, the moving obstacles' tracks on
+``/<ns>/tracked_obstacles`` (``--tracks``;
 ``obstacle_detector/Obstacles`` from the obstacle_detector package's tracker, with its
-``frame_id`` the poses' frame); every control period (0.1 s) it publishes ``/<ns>/cmd_vel``.
+``frame_id`` the poses' frame); every control period (0.1 s) it publishes ``/<ns>/cmd_vel``,
+through the collision monitor (``--stop-distance 0.005``) and the mover shield (``--mover-shield
+1.0``) when asked (both default to the policy's scenario, off for the shipped one).
 All logic lives in ``mrta.deploy`` (``PolicyRunner`` and the message readers ``scan_of``,
 ``pose_of``, ``goals_of``, ``tracks_of``), which the
 tests cover; this file only moves messages. The first command after ``/goals`` arrives starts
@@ -31,16 +34,18 @@ from mrta.deploy.bags import goals_of, pose_of, scan_of, topic, tracks_of
 
 
 class PolicyNode(Node):
-    def __init__(self, policy: str, robot: int, team: list[str], tracks: str) -> None:
+    def __init__(self, policy: str, robot: int, team: list[str], tracks: str, stop_distance: float | None,
+                 mover_shield: float | None) -> None:
         super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
-        self.runner = PolicyRunner(policy, robot=robot)
+        self.runner = PolicyRunner(policy, robot=robot, stop_distance=stop_distance, mover_shield=mover_shield)
+        tracked = self.runner.tracked or self.runner.mover_shield is not None
         self.robot, self.team = robot, team
         self.scan: LaserScan | None = None
         self.poses = np.full((len(team), 3), np.nan)
         self.goals: np.ndarray | None = None
-        self.movers: np.ndarray | None = None if self.runner.tracked else np.zeros((0, 5))
+        self.movers: np.ndarray | None = None if tracked else np.zeros((0, 5))
         self.started = False
-        if self.runner.tracked:  # the message package is needed only by a policy that reads tracks
+        if tracked:  # the message package is needed only when the policy or the shield reads tracks
             from obstacle_detector.msg import Obstacles
 
             self.create_subscription(Obstacles, topic(team[robot], tracks), self.on_tracks, 10)
@@ -82,10 +87,17 @@ def main() -> None:
     p.add_argument("--team", nargs="+", default=[""], help="robot namespaces in slot order")
     p.add_argument("--tracks", default="tracked_obstacles",
                    help="moving-obstacle tracks (obstacle_detector/Obstacles) under this robot's namespace, or an "
-                        "absolute topic; read only by a policy trained with observation.movers")
+                        "absolute topic; read only by a policy trained with observation.movers or the mover shield")
+    p.add_argument("--stop-distance", type=float, default=None,
+                   help="collision monitor margin (m): the linear command capped short of the scan's returns")
+    p.add_argument("--mover-shield", type=float, default=None,
+                   help="mover shield horizon (s): commands that would come near a tracked mover replaced")
     a = p.parse_args()
+    for name in ("stop_distance", "mover_shield"):
+        if getattr(a, name) is not None and not getattr(a, name) > 0:
+            p.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(a, name)}")
     rclpy.init()
-    node = PolicyNode(a.policy, a.robot, a.team, a.tracks)
+    node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield)
     try:
         rclpy.spin(node)
     finally:
