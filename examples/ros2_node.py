@@ -38,14 +38,13 @@ class PolicyNode(Node):
                  mover_shield: float | None) -> None:
         super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
         self.runner = PolicyRunner(policy, robot=robot, stop_distance=stop_distance, mover_shield=mover_shield)
-        tracked = self.runner.tracked or self.runner.mover_shield is not None
         self.robot, self.team = robot, team
         self.scan: LaserScan | None = None
         self.poses = np.full((len(team), 3), np.nan)
         self.goals: np.ndarray | None = None
-        self.movers: np.ndarray | None = None if tracked else np.zeros((0, 5))
+        self.movers: np.ndarray | None = None if self.runner.reads_tracks else np.zeros((0, 5))
         self.started = False
-        if tracked:  # the message package is needed only when the policy or the shield reads tracks
+        if self.runner.reads_tracks:  # the message package is needed only when the policy or the shield reads tracks
             from obstacle_detector.msg import Obstacles
 
             self.create_subscription(Obstacles, topic(team[robot], tracks), self.on_tracks, 10)

@@ -206,7 +206,7 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
     odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}
     track_topics: dict[str, list[int]] = {}
-    if runners[0].tracked or runners[0].mover_shield is not None:
+    if runners[0].reads_tracks:
         for i, ns in enumerate(robots):
             track_topics.setdefault(topic(ns, tracks), []).append(i)
     seen_tracks: list[np.ndarray | None] = [None] * len(robots) if track_topics else [np.zeros((0, 5))] * len(robots)

@@ -255,13 +255,18 @@ class PolicyRunner:
         d = gpos[None, :, :] - pos[:, None, :]  # [R, G, 2]
         return np.linalg.norm(d, axis=-1), wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - yaw[:, None])
 
+    @property
+    def reads_tracks(self) -> bool:
+        """Whether ``act`` needs ``movers=``: the policy reads tracks, or the mover shield does."""
+        return self.tracked > 0 or self.mover_shield is not None
+
     def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """``[K, 4]`` features and ``[K]`` mask of the tracked movers ``[n, 5]`` (x, y, vx, vy,
         radius in the poses' frame) as ``mrta.envs.observation.tracked_movers`` computes them."""
         K = self.tracked
         feat, mask = np.zeros((K, 4)), np.zeros(K, dtype=bool)
         self.tracks = np.zeros((0, 5))
-        if K == 0 and self.mover_shield is None:
+        if not self.reads_tracks:
             return feat, mask
         if movers is None:
             needs = (f"this policy reads {K} tracked moving obstacles (observation.movers)" if K
