@@ -152,6 +152,26 @@ def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor, mover_ep
         r.reset(lds01(st.ranges[0], 3.5), st.poses, st.goals, movers=np.zeros((2, 4)))
 
 
+@pytest.fixture(scope="module")
+def assignment_actor(tmp_path_factory) -> Path:
+    """A policy that reads the team matching's goal (two smoke iterations on the full scene), as ONNX."""
+    from mrta.eval.export import export
+    from mrta.train.cli import main as train_main
+
+    root = tmp_path_factory.mktemp("assignment")
+    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=a", "env.scenario=full",
+                       "env.overrides.observation.assignment=true", "collector.total_frames=256"]) == 0
+    return export(root / "a" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
+
+
+def test_runner_solves_the_team_matching_the_env_observes(assignment_actor):
+    episodes = record(seed=4, episodes=2, actor=assignment_actor)
+    assigned = [st.observation["goal_assigned"] for steps in episodes for st in steps]
+    assert all(((a.sum(-1) == 1) | (a.sum(-1) == 0)).all() for a in assigned)  # one goal or none per robot
+    assert len({a.argmax(-1).tobytes() for a in assigned}) > 1  # the matching changes as the robots move
+    assert check_runners(episodes, lambda r: lds01(r, 3.5), actor=assignment_actor) > 20
+
+
 def test_scan_conventions_map_to_the_simulators_readings():
     res = ScanResampler(beams=8, bins=4, range_min=0.12, range_max=3.5)
     scan = LaserScan(np.array([1.0, np.inf, 0.0, np.nan, -np.inf, 0.05, 9.0, 2.0]), 0.0, 2 * math.pi / 8, 0.12, 3.5)

@@ -227,31 +227,35 @@ def test_only_the_set_goal_encoder_ignores_the_goal_order(goals):
 
 
 @pytest.mark.parametrize("goals", ["flat", "set"])
-def test_warm_start_adds_tracked_movers_without_changing_the_policy(goals):
+@pytest.mark.parametrize("added", ["movers", "assignment"])
+def test_warm_start_adds_an_input_without_changing_the_policy(goals, added):
     from dataclasses import replace
 
     from mrta.eval.export import example_inputs
     from mrta.models.policy import warm_start
 
     old = ObservationShapes(history=1, goals=4, robots=4, lidar_bins=90, claimed_flags=True)
-    new = replace(old, movers=2)
+    new = replace(old, movers=2) if added == "movers" else replace(old, assignment=True)
+    extra = 2 if added == "movers" else 1  # the inputs the old network does not read
     torch.manual_seed(0)
     trained = make_actor_critic(old, goals=goals)
     torch.manual_seed(1)
     fresh = make_actor_critic(new, goals=goals)
-    mover_layer = encoder_of(fresh).movers[0].weight.clone()
+    mover_layer = encoder_of(fresh).movers[0].weight.clone() if added == "movers" else None
     fresh.load_state_dict(warm_start(fresh, trained.state_dict(), old))
     x = example_inputs(new, (32,))
     x = tuple(torch.randn_like(v) if v.is_floating_point() and i != 2 else v for i, v in enumerate(x))
     with torch.no_grad():
-        want, got = encoder_of(trained)(*x[:-2]), encoder_of(fresh)(*x)
+        want, got = encoder_of(trained)(*x[:-extra]), encoder_of(fresh)(*x)
     assert torch.allclose(got, want, atol=1e-5)
-    assert torch.equal(encoder_of(fresh).movers[0].weight, mover_layer)  # kept its initialisation
+    if mover_layer is not None:
+        assert torch.equal(encoder_of(fresh).movers[0].weight, mover_layer)  # kept its initialisation
+    widened = "trunk.0.weight" if added == "movers" else ("goals.0.weight" if goals == "flat" else "embed.weight")
     for name, p in trained.state_dict().items():  # everything else is the trained network's
-        if "trunk.0.weight" not in name:
+        if widened not in name:
             assert torch.equal(fresh.state_dict()[name], p), name
     assert warm_start(fresh, fresh.state_dict(), new) is not None  # same shapes: the weights as they are
-    with pytest.raises(ValueError, match="differ beyond added tracked movers"):
+    with pytest.raises(ValueError, match="differ beyond added"):
         warm_start(fresh, trained.state_dict(), replace(old, lidar_bins=45))
-    with pytest.raises(ValueError, match="differ beyond added tracked movers"):
-        warm_start(trained, fresh.state_dict(), new)  # removing movers: not a warm start
+    with pytest.raises(ValueError, match="differ beyond added"):
+        warm_start(trained, fresh.state_dict(), new)  # removing an input: not a warm start

@@ -122,3 +122,41 @@ def test_env_observes_the_movers_it_simulates():
     centre = w.robot_pos[b, r] + torch.stack((c * x - s * y, s * x + c * y))
     assert (w.mov_pos[b] - centre).norm(dim=-1).min() < 1e-5
     assert "movers" not in make_env("full", num_envs=1).reset()["agents", "observation"].keys()
+
+
+def test_goal_assigned_is_the_teams_best_matching_of_driving_robots_to_free_goals():
+    env = empty_env(robots={"count": 3}, goals={"count": 2}, observation={"assignment": True})
+    # robots 0 and 1 share the nearest goal 0; the matching sends 1 to goal 1, robot 2 gets none
+    obs = place(env, robots=[(1.4, 1.0, 0.0), (2.2, 1.0, 0.0), (4.5, 4.5, 0.0)], goals=[(1.5, 1.0), (4.0, 1.0)])
+    assigned = obs["agents", "observation", "goal_assigned"][0]
+    assert assigned[:3, :2].tolist() == [[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
+    nxt = step(env, [[MAX, MID, MID, MID]], MID)  # robot 0 claims goal 0 and parks
+    assert nxt["agents", "claimed_goal"][0, 0, 0].item() == 0
+    assert nxt["agents", "observation", "goal_assigned"][0, :3, :2].tolist() == [[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
+
+
+def test_goal_assigned_has_the_smallest_summed_distance_in_the_full_scene():
+    from scipy.optimize import linear_sum_assignment
+
+    from mrta.envs import make_env
+
+    env = make_env("full", num_envs=16, observation={"assignment": True})
+    env.set_seed(3)
+    td = env.rollout(30, break_when_any_done=False)["next"]
+    dist = td["agents", "observation", "goals"][..., 0, 0, :]  # [B, T, R, G] newest frame's distances
+    assigned = td["agents", "observation", "goal_assigned"]
+    free = td["agents", "observation", "goal_mask"].any(2) & (td["agents", "observation", "goal_claimed"].amax(2) == 0)
+    driving = td["agents", "active"].squeeze(-1)
+    checked = 0
+    for b in range(16):
+        for t in range(30):
+            r, g = driving[b, t].nonzero().view(-1).numpy(), free[b, t].nonzero().view(-1).numpy()
+            if len(r) == 0 or len(g) == 0:
+                continue
+            cost = dist[b, t].numpy()[r][:, g]
+            best = cost[linear_sum_assignment(cost)].sum()
+            got = (assigned[b, t] * dist[b, t]).sum().item()
+            assert got == pytest.approx(best, abs=1e-4)
+            assert assigned[b, t].sum().item() == min(len(r), len(g))
+            checked += 1
+    assert checked > 100

@@ -50,6 +50,7 @@ observation:
   claimed_flags: true           # per-goal "claimed" flag (not in the paper)
   hide_claimed: false           # mask claimed goals out of the other robots' observations
   movers: 0                     # nearest moving obstacles tracked per robot (centre, velocity; not in the paper); 0: none
+  assignment: false             # one-hot of this robot's goal in the team's min-total-distance matching (not in the paper)
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)
   occupied_goal: 0.0            # at a goal another robot holds (eq. 3)

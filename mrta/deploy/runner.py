@@ -9,14 +9,16 @@
 ``PolicyRunner`` builds exactly the observation the simulator gives the policy
 (``mrta.envs.observation``): distance and bearing to every goal for every robot, their time
 derivatives, the frame history, the lidar min-pooled to the policy's bins with its derivative,
-the time since the start, the goal masks and "claimed" flags, and (for a policy trained with
-``observation.movers``) the nearest tracked moving obstacles in the robot's frame. Goal claims are tracked from the
+the time since the start, the goal masks and "claimed" flags, for a policy trained with
+``observation.movers`` the nearest tracked moving obstacles in the robot's frame, and for one
+trained with ``observation.assignment`` the goal the team's minimum-total-distance matching gives
+this robot (scipy). Goal claims are tracked from the
 poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
 claims the nearest one and parks there); a parked robot gets ``(0, 0)``. A scenario with
 ``robots.stop_distance`` passes the linear command through the simulator's collision monitor,
 one with ``robots.mover_shield`` through its mover shield first (reading ``movers``).
 
-Only numpy and onnxruntime are imported (no torch). The scenario parameters the observation
+Only numpy, onnxruntime and (for ``observation.assignment``) scipy are imported (no torch). The scenario parameters the observation
 needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
 ONNX file's ``mrta.scenario`` metadata, written by ``scripts/export.py format=onnx``.
 """
@@ -65,6 +67,8 @@ ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "
 """The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export`` reads them here)."""
 MOVER_INPUTS = ("movers", "mover_mask")
 """The inputs of an actor trained with ``observation.movers``, after ``ACTOR_INPUTS``."""
+ASSIGNMENT_INPUT = "goal_assigned"
+"""The input of an actor trained with ``observation.assignment``, after the mover inputs (if any)."""
 RECURRENT_INPUT = "recurrent_state"
 """The extra input of a recurrent actor (``model.memory: gru | lstm``); it returns the next one."""
 
@@ -85,12 +89,28 @@ def open_actor(path: str | Path):
     except Exception as e:  # noqa: BLE001 - onnxruntime raises its own pybind exception types
         raise ValueError(f"policy {path}: not an ONNX model onnxruntime can load ({str(e).splitlines()[0][:200]})") from None
     names = tuple(i.name for i in session.get_inputs())
-    known = [(*ACTOR_INPUTS, *m, *r) for m in ((), MOVER_INPUTS) for r in ((), (RECURRENT_INPUT,))]
+    known = [(*ACTOR_INPUTS, *m, *a, *r) for m in ((), MOVER_INPUTS) for a in ((), (ASSIGNMENT_INPUT,))
+             for r in ((), (RECURRENT_INPUT,))]
     if names not in known:
         raise ValueError(f"policy {path}: not an mrta actor (inputs {list(names)}, expected {list(ACTOR_INPUTS)}"
-                         f", then {list(MOVER_INPUTS)} for a policy with tracked movers and {RECURRENT_INPUT!r}"
-                         " for a recurrent one)")
+                         f", then {list(MOVER_INPUTS)} for a policy with tracked movers, {ASSIGNMENT_INPUT!r} for"
+                         f" one with the team's assignment and {RECURRENT_INPUT!r} for a recurrent one)")
     return session
+
+
+def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """``[R, G]`` one-hot of the goal each of the ``robots`` (``[R]`` mask) gets in a
+    minimum-total-``dist`` matching to distinct ``goals`` (``[G]`` mask); a robot left without one
+    has a zero row. The matching of ``mrta.envs.rewards.assign_goals`` (the ``goal_assigned``
+    observation), solved by ``scipy.optimize.linear_sum_assignment``."""
+    from scipy.optimize import linear_sum_assignment
+
+    out = np.zeros(dist.shape, np.float32)
+    r, g = np.flatnonzero(robots), np.flatnonzero(goals)
+    if len(r) and len(g):
+        rows, cols = linear_sum_assignment(dist[np.ix_(r, g)])
+        out[r[rows], g[cols]] = 1.0
+    return out
 
 
 def monitor_speed(v: float, omega: float, ranges: np.ndarray, angles: np.ndarray, radius: float,
@@ -235,6 +255,8 @@ class PolicyRunner:
         self.tracked = int(shapes["movers"][-2]) if "movers" in shapes else 0
         """Tracked moving obstacles the policy reads (``observation.movers``; 0: none)."""
         self.reach = float(lid["range_max"])
+        self.assignment = ASSIGNMENT_INPUT in shapes
+        """Whether the policy reads the team matching's goal (``observation.assignment``)."""
 
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -375,7 +397,7 @@ class PolicyRunner:
             goal_mask &= (self.owner < 0) | (self.owner == i)
         other_mask = self.ract[self.perm[i]]
         others = self.goals_h[self.perm[i]] * other_mask[:, None, None, None]  # [R-1, H, 4, G]
-        return {
+        obs = {
             "goals": self.goals_h[i].astype(np.float32),
             "others": others.transpose(1, 0, 2, 3).astype(np.float32),
             "lidar": self.scan_h.astype(np.float32),
@@ -386,9 +408,13 @@ class PolicyRunner:
             "movers": self.mover_obs[0].astype(np.float32),
             "mover_mask": self.mover_obs[1],
         }
+        if self.assignment:
+            obs[ASSIGNMENT_INPUT] = assigned_goals(self.dist, self.ract & ~self.done, self.gact & (self.owner < 0))[i]
+        return obs
 
     def _policy(self, obs: dict[str, np.ndarray]) -> tuple[int, int]:
-        feeds = {name: obs[name][None] for name in (*ACTOR_INPUTS, *(MOVER_INPUTS if self.tracked else ()))}
+        names = (*ACTOR_INPUTS, *(MOVER_INPUTS if self.tracked else ()), *((ASSIGNMENT_INPUT,) if self.assignment else ()))
+        feeds = {name: obs[name][None] for name in names}
         if self.state is None:
             lin, ang = self.session.run(None, feeds)
         else:  # the state moves on with every command the policy gives

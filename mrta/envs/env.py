@@ -28,7 +28,7 @@ from mrta.envs.actions import commands, monitor_speed
 from mrta.envs.geometry import circle_sdf
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
-from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
+from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs, assignment_one_hot
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.shield import candidates, shield
 from mrta.envs.sim import World
@@ -275,6 +275,9 @@ class MultiRobotEnv(EnvBase):
             obs["movers"], obs["mover_mask"] = tracked_movers(
                 w.robot_pos, w.robot_yaw, w.robot_active, w.mov_pos, w.mov_vel, w.mov_r, w.mov_active,
                 self.spec.observation.movers, self.spec.lidar.range_max)
+        if self.spec.observation.assignment:
+            obs["goal_assigned"] = assignment_one_hot(
+                self.observer.dist, w.robot_active & ~w.robot_done, w.goal_active & (w.goal_owner < 0))
         owner = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)  # [B, R, G]
         claimed_goal = torch.where(owner.any(-1), owner.float().argmax(-1), -1)
         agents = TensorDict(

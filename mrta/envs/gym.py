@@ -56,6 +56,8 @@ def robot_spaces(spec: ScenarioSpec, lead: tuple[int, ...] = ()) -> dict[str, sp
     if spec.observation.movers:
         out["movers"] = box(spec.observation.movers, 4)
         out["mover_mask"] = spaces.Box(0, 1, (*lead, spec.observation.movers), np.int8)
+    if spec.observation.assignment:
+        out["goal_assigned"] = spaces.Box(0.0, 1.0, (*lead, G), np.float32)
     return out
 
 

@@ -155,6 +155,13 @@ def assigned_progress_term(x: RewardInputs, *, scale: float = 10.0) -> Tensor:
     return torch.where(has, scale * gain.squeeze(-1), 0.0)
 
 
+def assignment_one_hot(cost: Tensor, robots: Tensor, goals: Tensor) -> Tensor:
+    """``[B, R, G]``: 1 at each matched robot's goal of ``assign_goals(cost, robots, goals)``, 0
+    elsewhere (all 0 for a robot left without a goal): the ``goal_assigned`` observation."""
+    goal, has = assign_goals(cost, robots, goals)
+    return torch.nn.functional.one_hot(goal, cost.shape[-1]).to(cost.dtype) * has.unsqueeze(-1)
+
+
 _PERMUTATIONS: dict[tuple[int, int, torch.device], Tensor] = {}
 MAX_PERMUTATIONS = 5040
 """``assign_goals`` enumerates matchings up to this many (7 goals for 7 robots)."""

@@ -159,6 +159,12 @@ class Observation:
     nearest ``movers`` active moving obstacles whose surface is within ``lidar.range_max``,
     each as its centre and velocity in the robot's frame (what a lidar obstacle tracker on the
     robot reports), nearest first, with a mask; 0: none (the paper's observation)."""
+    assignment: bool = False
+    """Add ``goal_assigned``, a one-hot of the goal that a minimum-total-distance matching of the
+    team's driving robots to the unclaimed goals gives this robot (all zero for a robot left
+    without one; not in the paper, docs/paper-deviations.md): the matching the ``assigned_progress``
+    reward pays progress towards, which every robot can solve from what it already shares with
+    its team (poses, goals, claims)."""
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,8 @@ def env_specs(spec: ScenarioSpec, num_envs: int, reward_terms: list[str], device
     if spec.observation.movers:
         obs["movers"] = f(spec.observation.movers, 4)
         obs["mover_mask"] = flag(R, spec.observation.movers)
+    if spec.observation.assignment:
+        obs["goal_assigned"] = f(G)
     agents = Composite(
         observation=Composite(obs, shape=(B, R), device=dev),
         active=flag(R, 1),

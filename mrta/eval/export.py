@@ -6,7 +6,8 @@ of each head, as at evaluation). No torchrl or tensordict is needed to run the e
 Inputs, in order: goals [H, 4, G], others [H, R-1, 4, G], lidar [H, 2, L], time [1],
 goal_mask [G] (bool), other_mask [R-1] (bool), goal_claimed [G] (float 0/1; ignored by models
 trained without observation.claimed_flags); a model trained with ``observation.movers: K``
-takes movers [K, 4] and mover_mask [K] (bool) next; a recurrent model (``model.memory: gru |
+takes movers [K, 4] and mover_mask [K] (bool) next; one trained with ``observation.assignment``
+takes goal_assigned [G] (float one-hot, or all 0) after those; a recurrent model (``model.memory: gru |
 lstm``) takes recurrent_state [S, 1, width] last (zeros at an episode's start) and returns
 next_recurrent_state, to pass in at the next step (``input_names``).
 """
@@ -28,7 +29,7 @@ from mrta.config import ConfigError, build, cli_args
 from mrta.deploy.runner import (
     ACTOR_INPUTS as INPUT_NAMES,  # the input names: one definition, the runner's
 )
-from mrta.deploy.runner import MOVER_INPUTS, RECURRENT_INPUT
+from mrta.deploy.runner import ASSIGNMENT_INPUT, MOVER_INPUTS, RECURRENT_INPUT
 from mrta.envs.actions import ACTION_BINS
 from mrta.models.memory import cell_step
 from mrta.models.policy import (
@@ -45,8 +46,10 @@ OUTPUT_NAMES = ["linear_bin", "angular_bin"]
 
 def input_names(shapes: ObservationShapes, recurrent: bool) -> list[str]:
     """The inputs of the exported actor of a model with these observation shapes, in order:
-    ``INPUT_NAMES``, then ``MOVER_INPUTS`` (``observation.movers``), then ``RECURRENT_INPUT``."""
-    return [*INPUT_NAMES, *(MOVER_INPUTS if shapes.movers else []), *([RECURRENT_INPUT] if recurrent else [])]
+    ``INPUT_NAMES``, then ``MOVER_INPUTS`` (``observation.movers``), ``ASSIGNMENT_INPUT``
+    (``observation.assignment``), ``RECURRENT_INPUT``."""
+    return [*INPUT_NAMES, *(MOVER_INPUTS if shapes.movers else []), *([ASSIGNMENT_INPUT] if shapes.assignment else []),
+            *([RECURRENT_INPUT] if recurrent else [])]
 
 
 class RobotActor(nn.Module):
@@ -88,7 +91,7 @@ def inference_actor(model) -> RobotActor:
 
 def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tuple[Tensor, ...]:
     """Random inputs of one robot's observation (``batch`` leading dims): ``INPUT_NAMES``, then
-    ``MOVER_INPUTS`` where the shapes have movers."""
+    ``MOVER_INPUTS`` where the shapes have movers, ``ASSIGNMENT_INPUT`` where they have it."""
     H, G, R, L, K = shapes.history, shapes.goals, shapes.robots, shapes.lidar_bins, shapes.movers
     g = torch.Generator().manual_seed(0)
     inputs = (
@@ -102,6 +105,8 @@ def example_inputs(shapes: ObservationShapes, batch: tuple[int, ...] = ()) -> tu
     )
     if K:
         inputs += (torch.randn(*batch, K, 4, generator=g), torch.rand(*batch, K, generator=g) < 0.7)
+    if shapes.assignment:  # a one-hot goal
+        inputs += (torch.eye(G)[torch.randint(G, batch, generator=g)],)
     return inputs
 
 

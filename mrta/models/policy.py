@@ -57,6 +57,8 @@ class ObservationShapes:
     """Categories of each action head."""
     movers: int = 0
     """Tracked moving obstacles K in the observation (``movers`` ``[K, 4]``); 0: none."""
+    assignment: bool = False
+    """Whether ``goal_assigned`` (``[G]``, the team matching's goal of this robot) is part of the observation."""
 
     @classmethod
     def from_spec(cls, spec) -> ObservationShapes:
@@ -70,6 +72,7 @@ class ObservationShapes:
             lidar_bins=obs["lidar"].shape[-1],
             claimed_flags="goal_claimed" in obs.keys(),
             movers=obs["movers"].shape[-2] if "movers" in obs.keys() else 0,
+            assignment="goal_assigned" in obs.keys(),
         )
 
 
@@ -256,10 +259,12 @@ class Encoder(nn.Module):
             raise ValueError(f"goals must be one of {', '.join(get_args(GoalEncoding))}, not {goals!r}")
         self.goal_encoding = goals
         if goals == "flat":
-            self.goals = nn.Sequential(nn.Linear(H * 4 * G + G * shapes.claimed_flags, cfg.goal_embed), nn.ReLU())
+            flags = G * (shapes.claimed_flags + shapes.assignment)
+            self.goals = nn.Sequential(nn.Linear(H * 4 * G + flags, cfg.goal_embed), nn.ReLU())
             self.others = nn.Sequential(nn.Linear(H * (R - 1) * 4 * G, cfg.others_embed), nn.ReLU())
-        else:  # a token per goal: the robot's features of it, each teammate's, its claimed flag
-            self.goal_tokens = GoalSet(H * 4 * R + shapes.claimed_flags, cfg.goal_embed, cfg.goal_embed + cfg.others_embed)
+        else:  # a token per goal: the robot's features of it, each teammate's, its two flags
+            flags = shapes.claimed_flags + shapes.assignment
+            self.goal_tokens = GoalSet(H * 4 * R + flags, cfg.goal_embed, cfg.goal_embed + cfg.others_embed)
         self.input_names = observation_names(shapes)
         """The observation entries ``forward`` takes, in order."""
         width = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed + 1
@@ -297,6 +302,7 @@ class Encoder(nn.Module):
         goal_claimed: Tensor | None = None,
         movers: Tensor | None = None,
         mover_mask: Tensor | None = None,
+        goal_assigned: Tensor | None = None,
     ) -> Tensor:
         batch = goals.shape[:-3]
         gm = goal_mask.to(goals.dtype)  # [*, G]
@@ -307,12 +313,16 @@ class Encoder(nn.Module):
             parts = [g.reshape(*batch, -1)]
             if self.shapes.claimed_flags:
                 parts.append(goal_claimed * gm)
+            if self.shapes.assignment:
+                parts.append(goal_assigned * gm)
             x_goal_part = torch.cat((self.goals(torch.cat(parts, dim=-1)), self.others(o.reshape(*batch, -1))), dim=-1)
         else:
             G = gm.shape[-1]
             parts = [g.reshape(*batch, -1, G), o.reshape(*batch, -1, G)]  # [*, H*4, G], [*, H*(R-1)*4, G]
             if self.shapes.claimed_flags:
                 parts.append((goal_claimed * gm).unsqueeze(-2))
+            if self.shapes.assignment:
+                parts.append((goal_assigned * gm).unsqueeze(-2))
             x_goal_part = self.goal_tokens(torch.cat(parts, dim=-2).transpose(-1, -2), goal_mask)
         scan = _scaled(lidar, self.lidar_scale).reshape(-1, 2 * self.shapes.history, self.shapes.lidar_bins)
         x_lidar = self.lidar(wrap_pad(scan, self.input_pad)).reshape(*batch, -1)
@@ -352,10 +362,10 @@ class Encoder(nn.Module):
                     layers.append(m)
             enc.lidar = nn.Sequential(*layers)
             if self.goal_encoding == "flat":
-                goal_features = H * 4 * G  # then the G claimed flags, which are not scaled
+                goal_features = H * 4 * G  # then the G claimed and G assigned flags, which are not scaled
                 enc.goals[0].weight[:, :goal_features].mul_(self.feature_scale.expand(H, 4, G).reshape(-1))
                 enc.others[0].weight.mul_(self.feature_scale.expand(H, R - 1, 4, G).reshape(-1))
-            else:  # token features: own (H, 4), teammates' (H, R-1, 4), then the unscaled flag
+            else:  # token features: own (H, 4), teammates' (H, R-1, 4), then the unscaled flags
                 scale = self.feature_scale.view(4).repeat(H * R)
                 enc.goal_tokens.embed.weight[:, : H * R * 4].mul_(scale)
             if self.shapes.movers:
@@ -403,24 +413,33 @@ def warm_start(model: nn.Module, weights: dict[str, Tensor], source: Observation
     """A state dict for ``model`` that starts it from ``weights``, a network of the same
     configuration trained on observations of shapes ``source``.
 
-    Where ``model`` reads the same observation, that is ``weights``. Where it also reads tracked
-    movers (``observation.movers``) and ``source`` did not, its mover layer keeps ``model``'s
-    initialisation and the trunk's columns for the mover embedding are zero: ``model`` computes
-    the function of ``weights`` until training moves them, and the mover layer's gradient flows
-    once the columns have. ``ValueError`` naming both shapes if they differ otherwise."""
+    Where ``model`` reads the same observation, that is ``weights``. Where it also reads inputs
+    that ``source`` did not, tracked movers (``observation.movers``) or the team matching's goal
+    (``observation.assignment``), the weights that read them start at zero: the trunk's columns
+    for the mover embedding (the mover layer keeps ``model``'s initialisation), the goal layer's
+    columns for the assigned flags. ``model`` computes the function of ``weights`` until training
+    moves them. ``ValueError`` naming both shapes if they differ otherwise."""
     encoder = encoder_of(model)
     target = encoder.shapes
-    if replace(source, movers=target.movers) != target or source.movers not in (0, target.movers):
-        raise ValueError(f"observation shapes differ beyond added tracked movers: checkpoint {source}, network {target}")
-    if source.movers == target.movers:
+    same_otherwise = replace(source, movers=target.movers, assignment=target.assignment) == target
+    if not same_otherwise or source.movers not in (0, target.movers) or source.assignment > target.assignment:
+        raise ValueError(f"observation shapes differ beyond added tracked movers or assignment: checkpoint {source}, network {target}")
+    if source == target:
         return weights
+    name = {id(p): n for n, p in model.named_parameters()}
+    cfg, out = encoder.cfg, dict(weights)
+
+    def zero_columns(layer: nn.Linear, at: int, count: int) -> None:
+        w = out[name[id(layer.weight)]]
+        out[name[id(layer.weight)]] = torch.cat((w[:, :at], w.new_zeros(w.shape[0], count), w[:, at:]), dim=1)
+
+    if source.movers != target.movers:  # trunk input: lidar, goals, others, movers, time
+        zero_columns(encoder.trunk[0], cfg.lidar_embed + cfg.goal_embed + cfg.others_embed, cfg.movers_embed)
+    if source.assignment != target.assignment:  # the assigned flags come last in the goal layer's input
+        layer = encoder.goals[0] if encoder.goal_encoding == "flat" else encoder.goal_tokens.embed
+        added = target.goals if encoder.goal_encoding == "flat" else 1
+        zero_columns(layer, layer.in_features - added, added)
     own = model.state_dict()
-    trunk = next(name for name, p in model.named_parameters() if p is encoder.trunk[0].weight)
-    cfg = encoder.cfg
-    start = cfg.lidar_embed + cfg.goal_embed + cfg.others_embed  # trunk input: lidar, goals, others, movers, time
-    w = weights[trunk]
-    zeros = torch.zeros(w.shape[0], cfg.movers_embed, dtype=w.dtype)
-    out = {**weights, trunk: torch.cat((w[:, :start], zeros, w[:, start:]), dim=1)}
     return {**{k: v for k, v in own.items() if k not in out}, **out}
 
 
@@ -434,6 +453,8 @@ def observation_names(shapes: ObservationShapes) -> list[str]:
         names.append("goal_claimed")
     if shapes.movers:
         names += ["movers", "mover_mask"]
+    if shapes.assignment:
+        names.append("goal_assigned")
     return names
 
 
