@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test test-all lint bench train reproduce curriculum finetune demo clean
+.PHONY: install test test-all lint bench train reproduce curriculum finetune assignment demo clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -39,10 +39,11 @@ train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
 # The shipped policy from scratch in one command (pretrained/README.md): `curriculum`, then
-# `finetune` from its best.pt; about two and a half hours on two cores.
+# `finetune` from its best.pt, then `assignment` from that; about three hours on two cores.
 reproduce: $(STAMP)
 	$(MAKE) curriculum
 	$(MAKE) finetune
+	$(MAKE) assignment
 
 # Step 1: the curriculum for two hours of wall clock (SIGTERM then writes last.pt), validation every
 # 6 M frames on the validation seed choosing best.pt.
@@ -52,13 +53,22 @@ curriculum: $(STAMP)
 		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
 
 # Step 2: step 1's best.pt fine-tuned on the full task with new goals every episode at a low
-# constant lr for 3.01 M frames (184 batches, about half an hour), validated every 1.5 M frames;
-# the shipped policy is this run's best.pt.
+# constant lr for 3.01 M frames (184 batches, about half an hour), validated every 1.5 M frames.
 finetune: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/curriculum/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode ppo.lr=0.00015 ppo.lr_decay=1.0 \
 		collector.total_frames=3014656 logger.progress_bar=false checkpoint.every_frames=1000000 \
 		checkpoint.keep_last=40 eval.every_frames=1500000
+
+# Step 3: step 2's best.pt fine-tuned the same way with the team's matching in the observation
+# (observation.assignment; its new weights start at zero) and progress towards the matched goal
+# paid at 30 per metre (assigned_progress weight 3); the shipped policy is this run's best.pt.
+assignment: $(STAMP)
+	$(PY) scripts/train.py preset=default exp_name=assignment init_from=runs/finetune/checkpoints/best.pt \
+		env.overrides.goals.resample=every_episode env.overrides.observation.assignment=true \
+		'env.overrides.reward.terms={assigned_progress: {weight: 3.0}, obstacle: {weight: 0.2, clip_max: 0.0}, time: {weight: 0.1}}' \
+		ppo.lr=0.00015 ppo.lr_decay=1.0 collector.total_frames=3014656 logger.progress_bar=false \
+		checkpoint.every_frames=1000000 checkpoint.keep_last=40 eval.every_frames=1000000
 
 clean:
 	rm -rf $(VENV) .pytest_cache
