@@ -74,6 +74,13 @@ class Curriculum:
         return len(self.stages)
 
 
+def _label(i: int, name: object) -> str:
+    """How an error names stage ``i``: its name as written, or quoted where it would break the
+    one-line message (a newline, a control character)."""
+    text = str(name)
+    return f"curriculum stage {i} ({text if text.isprintable() else repr(text)})"
+
+
 def load_curriculum(source: str | Path | dict[str, Any], base: Any = None) -> Curriculum:
     """A validated ``Curriculum`` from a name under ``configs/curriculum/``, a YAML path or a dict.
 
@@ -97,7 +104,7 @@ def load_curriculum(source: str | Path | dict[str, Any], base: Any = None) -> Cu
         raise ConfigError("curriculum.stages must be a list of mappings")
     stages = []
     for i, raw in enumerate(data["stages"]):
-        label = f"curriculum stage {i} ({raw.get('name', '?')})"
+        label = _label(i, raw.get("name", "?"))
         try:
             stages.append(build(Stage, raw))
         except ConfigError as e:
@@ -116,7 +123,7 @@ def _check(curriculum: Curriculum) -> None:
     names = [s.name for s in curriculum.stages]
     last = len(names) - 1
     for i, st in enumerate(curriculum.stages):
-        label = f"curriculum stage {i} ({st.name})"
+        label = _label(i, st.name)
 
         def need(ok: bool, key: str, msg: str, label: str = label) -> None:
             if not ok:
@@ -183,7 +190,7 @@ def _check_against(curriculum: Curriculum, base: Any) -> None:
     env = MultiRobotEnv(base, num_envs=8)
     env.set_seed(0)
     for i, st in enumerate(curriculum.stages):
-        label = f"curriculum stage {i} ({st.name})"
+        label = _label(i, st.name)
         try:
             env.set_stage(st.scenario, i)
             env.world.reset(torch.ones(8, dtype=torch.bool))
