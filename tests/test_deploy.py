@@ -124,16 +124,22 @@ def test_runner_reads_any_beam_count_and_angle_convention(episodes):
     assert check_runners(episodes[:1], half_degree_clockwise) > 20
 
 
-@pytest.fixture(scope="module")
-def mover_actor(tmp_path_factory) -> Path:
-    """A policy that reads two tracked movers (two smoke iterations on the full scene), as ONNX."""
+def smoke_actor(tmp_path_factory, override: str) -> Path:
+    """A policy of two smoke iterations on the full scene with one observation ``override``
+    (``env.overrides.observation.KEY=VALUE``), exported as ONNX."""
     from mrta.eval.export import export
     from mrta.train.cli import main as train_main
 
-    root = tmp_path_factory.mktemp("movers")
-    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=m", "env.scenario=full",
-                       "env.overrides.observation.movers=2", "collector.total_frames=256"]) == 0
-    return export(root / "m" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
+    root = tmp_path_factory.mktemp("actor")
+    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=a", "env.scenario=full",
+                       f"env.overrides.observation.{override}", "collector.total_frames=256"]) == 0
+    return export(root / "a" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
+
+
+@pytest.fixture(scope="module")
+def mover_actor(tmp_path_factory) -> Path:
+    """A policy that reads two tracked movers."""
+    return smoke_actor(tmp_path_factory, "movers=2")
 
 
 @pytest.fixture(scope="module")
@@ -154,14 +160,8 @@ def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor, mover_ep
 
 @pytest.fixture(scope="module")
 def assignment_actor(tmp_path_factory) -> Path:
-    """A policy that reads the team matching's goal (two smoke iterations on the full scene), as ONNX."""
-    from mrta.eval.export import export
-    from mrta.train.cli import main as train_main
-
-    root = tmp_path_factory.mktemp("assignment")
-    assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=a", "env.scenario=full",
-                       "env.overrides.observation.assignment=true", "collector.total_frames=256"]) == 0
-    return export(root / "a" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
+    """A policy that reads the team matching's goal."""
+    return smoke_actor(tmp_path_factory, "assignment=true")
 
 
 def test_runner_solves_the_team_matching_the_env_observes(assignment_actor):
