@@ -135,6 +135,14 @@ def test_goal_assigned_is_the_teams_best_matching_of_driving_robots_to_free_goal
     assert nxt["agents", "observation", "goal_assigned"][0, :3, :2].tolist() == [[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
 
 
+def test_a_refreshed_scene_starts_a_new_held_matching():
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, observation={"assignment": True, "assignment_switch": 5.0})
+    first = place(env, robots=[(1.0, 1.0, 0.0), (3.0, 1.0, 0.0)], goals=[(1.5, 1.0), (2.5, 1.0)])
+    assert first["agents", "observation", "goal_assigned"][0, :2, :2].tolist() == [[1.0, 0.0], [0.0, 1.0]]
+    swapped = place(env, robots=[(3.0, 1.0, 0.0), (1.0, 1.0, 0.0)], goals=[(1.5, 1.0), (2.5, 1.0)])
+    assert swapped["agents", "observation", "goal_assigned"][0, :2, :2].tolist() == [[0.0, 1.0], [1.0, 0.0]]
+
+
 def test_goal_assigned_with_a_switching_cost_changes_less_often_and_stays_a_matching():
     from mrta.envs import make_env
 

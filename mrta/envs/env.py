@@ -141,7 +141,6 @@ class MultiRobotEnv(EnvBase):
         idx = mask.nonzero().squeeze(-1)
         if idx.numel():
             self.rewards.reset(idx, w.stage_id[idx])
-            self.matching.reset(idx)
             self._restart_observation(idx)
         false = torch.zeros(*self.batch_size, 1, dtype=torch.bool, device=self.device)
         agent_done = ~w.robot_active.unsqueeze(-1)
@@ -162,6 +161,7 @@ class MultiRobotEnv(EnvBase):
         valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
         lidar = self._sense(w.lidar(idx), w.robot_active[idx])
         self.observer.reset(idx, dist, bearing, lidar, valid)
+        self.matching.reset(idx)
 
     def refresh(self) -> TensorDictBase:
         """Restart every arena's observation history (and initial distances) from the world's
