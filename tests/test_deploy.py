@@ -124,15 +124,15 @@ def test_runner_reads_any_beam_count_and_angle_convention(episodes):
     assert check_runners(episodes[:1], half_degree_clockwise) > 20
 
 
-def smoke_actor(tmp_path_factory, *overrides: str) -> Path:
-    """A policy of two smoke iterations on the full scene with observation ``overrides``
+def smoke_actor(tmp_path_factory, override: str) -> Path:
+    """A policy of two smoke iterations on the full scene with one observation ``override``
     (``env.overrides.observation.KEY=VALUE``), exported as ONNX."""
     from mrta.eval.export import export
     from mrta.train.cli import main as train_main
 
     root = tmp_path_factory.mktemp("actor")
     assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=a", "env.scenario=full",
-                       *(f"env.overrides.observation.{o}" for o in overrides), "collector.total_frames=256"]) == 0
+                       f"env.overrides.observation.{override}", "collector.total_frames=256"]) == 0
     return export(root / "a" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
 
 
@@ -158,10 +158,10 @@ def test_runner_builds_the_tracked_movers_the_env_observes(mover_actor, mover_ep
         r.reset(lds01(st.ranges[0], 3.5), st.poses, st.goals, movers=np.zeros((2, 4)))
 
 
-@pytest.fixture(scope="module", params=[0.0, 0.5], ids=["resolved", "held"])
-def assignment_actor(tmp_path_factory, request) -> Path:
-    """A policy that reads the team matching's goal, re-solved every step or held (switching cost)."""
-    return smoke_actor(tmp_path_factory, "assignment=true", f"assignment_switch={request.param}")
+@pytest.fixture(scope="module")
+def assignment_actor(tmp_path_factory) -> Path:
+    """A policy that reads the team matching's goal."""
+    return smoke_actor(tmp_path_factory, "assignment=true")
 
 
 def test_runner_solves_the_team_matching_the_env_observes(assignment_actor):
@@ -367,31 +367,3 @@ def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
     res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
                           f"out={tmp_path / 'o2'}", "mover_shield=0"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "mover_shield must be > 0" in res.stderr and not (tmp_path / "o2").exists()
-
-
-def test_runner_holds_the_team_matching_as_the_env_does():
-    """The runner's held matching and the env's ``TeamMatching`` agree on sequences of drifting
-    costs, with robots parking and goals being claimed."""
-    from mrta.deploy.runner import assigned_goals
-    from mrta.envs.rewards import TeamMatching
-
-    rng = np.random.default_rng(0)
-    switches = 0
-    for _ in range(40):
-        R, G = 4, int(rng.integers(3, 6))
-        env_side, held = TeamMatching(1, R, 0.3, "cpu"), None
-        cost, robots, goals = rng.uniform(0.5, 4.0, (R, G)), np.ones(R, bool), np.ones(G, bool)
-        for _ in range(30):
-            cost = np.clip(cost + rng.normal(0, 0.15, cost.shape), 0.05, None)
-            if rng.random() < 0.1 and robots.any():  # a robot parks on a goal it holds, or anywhere
-                robots[rng.choice(np.flatnonzero(robots))] = False
-                if goals.any():
-                    goals[rng.choice(np.flatnonzero(goals))] = False
-            goal, has = env_side.update(torch.tensor(cost, dtype=torch.float32)[None], torch.tensor(robots)[None],
-                                        torch.tensor(goals)[None])
-            ours = torch.nn.functional.one_hot(goal[0], G).numpy() * has[0].numpy()[:, None]
-            new = assigned_goals(cost.astype(np.float32), robots, goals, held, 0.3)
-            switches += int(held is not None and not np.array_equal(new, held))
-            np.testing.assert_array_equal(new, ours)
-            held = new
-    assert switches > 20

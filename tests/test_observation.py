@@ -135,36 +135,6 @@ def test_goal_assigned_is_the_teams_best_matching_of_driving_robots_to_free_goal
     assert nxt["agents", "observation", "goal_assigned"][0, :3, :2].tolist() == [[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
 
 
-def test_a_refreshed_scene_starts_a_new_held_matching():
-    env = empty_env(robots={"count": 2}, goals={"count": 2}, observation={"assignment": True, "assignment_switch": 5.0})
-    first = place(env, robots=[(1.0, 1.0, 0.0), (3.0, 1.0, 0.0)], goals=[(1.5, 1.0), (2.5, 1.0)])
-    assert first["agents", "observation", "goal_assigned"][0, :2, :2].tolist() == [[1.0, 0.0], [0.0, 1.0]]
-    swapped = place(env, robots=[(3.0, 1.0, 0.0), (1.0, 1.0, 0.0)], goals=[(1.5, 1.0), (2.5, 1.0)])
-    assert swapped["agents", "observation", "goal_assigned"][0, :2, :2].tolist() == [[0.0, 1.0], [1.0, 0.0]]
-
-
-def test_goal_assigned_with_a_switching_cost_changes_less_often_and_stays_a_matching():
-    from mrta.envs import make_env
-
-    def rollout(switch):
-        env = make_env("full", num_envs=16, observation={"assignment": True, "assignment_switch": switch})
-        env.set_seed(5)
-        torch.manual_seed(5)
-        return env.rollout(60, break_when_any_done=False)["next"]
-
-    changes = {}
-    for switch in (0.0, 1.0):
-        td = rollout(switch)
-        a, driving = td["agents", "observation", "goal_assigned"], td["agents", "active"].squeeze(-1)
-        free = td["agents", "observation", "goal_mask"].any(2) & (td["agents", "observation", "goal_claimed"].amax(2) == 0)
-        goals = a.sum(2)  # [B, T, G] robots per goal
-        assert goals.max() <= 1 and bool((a.sum(-1)[~driving] == 0).all()) and bool((a.amax(2) <= free).all())
-        assert bool((a.sum((-1, -2)) == torch.minimum(driving.sum(-1), free.sum(-1))).all())  # as many matched as can be
-        kept = driving[:, 1:] & driving[:, :-1] & (a[:, 1:].sum(-1) > 0) & (a[:, :-1].sum(-1) > 0)
-        changes[switch] = int((kept & (a[:, 1:].argmax(-1) != a[:, :-1].argmax(-1))).sum())
-    assert changes[1.0] < changes[0.0]
-
-
 def test_goal_assigned_has_the_smallest_summed_distance_in_the_full_scene():
     from scipy.optimize import linear_sum_assignment
 

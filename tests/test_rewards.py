@@ -7,7 +7,6 @@ from conftest import MAX, MID, empty_env, place, step
 from mrta.envs import ScenarioError, load_scenario, make_env
 from mrta.envs.rewards import (
     RewardInputs,
-    TeamMatching,
     assign_goals,
     assigned_progress_term,
     distance_term,
@@ -177,31 +176,3 @@ def test_assigned_progress_follows_the_teams_allocation():
     assert assigned_progress_term(parked)[0].tolist() == pytest.approx([-1.0, 0.0])  # robot 0 alone: goal 0
     taken = inputs(prev_dist=prev, dist=now, claimable=torch.tensor([[False, True]]), driving=torch.tensor([[True, True]]))
     assert assigned_progress_term(taken)[0].tolist() == pytest.approx([1.0, 0.0])  # one goal left: robot 0's
-
-
-def test_team_matching_holds_its_goals_until_a_switch_saves_the_switching_cost():
-    """Two robots swap costs step by step; the held matching changes only once the re-solved one
-    is more than 0.5 m shorter, and at once when a held goal is claimed."""
-    m = TeamMatching(1, 2, 0.5, "cpu")
-    both, free = torch.tensor([[True, True]]), torch.tensor([[True, True]])
-    first = m.update(torch.tensor([[[1.0, 2.0], [2.0, 1.0]]]), both, free)  # 0 -> 0, 1 -> 1 (total 2)
-    assert first[0].tolist() == [[0, 1]] and first[1].tolist() == [[True, True]]
-    near = torch.tensor([[[2.0, 1.8], [1.8, 2.0]]])  # the swap saves 0.4 m: held
-    assert m.update(near, both, free)[0].tolist() == [[0, 1]]
-    far = torch.tensor([[[2.0, 1.7], [1.7, 2.0]]])  # the swap saves 0.6 m: taken
-    assert m.update(far, both, free)[0].tolist() == [[1, 0]]
-    # goal 0 (robot 1's) is claimed by someone else: robot 1 moves to goal 1 even at a loss
-    goal, has = m.update(torch.tensor([[[5.0, 1.0], [5.0, 3.0]]]), torch.tensor([[False, True]]), torch.tensor([[False, True]]))
-    assert goal[0, 1].item() == 1 and has.tolist() == [[False, True]]
-    m.reset(torch.tensor([0]))  # a new episode takes the re-solved matching
-    assert m.update(near, both, free)[0].tolist() == [[1, 0]]
-    assert TeamMatching(1, 2, 0.0, "cpu").update(near, both, free)[0].tolist() == [[1, 0]]  # 0: re-solved
-
-
-def test_assigned_progress_pays_towards_the_held_matching():
-    prev = torch.tensor([[[1.0, 1.5], [0.5, 3.0]]])
-    now = torch.tensor([[[1.1, 1.4], [0.4, 3.0]]])
-    held = (torch.tensor([[0, 1]]), torch.tensor([[True, True]]))  # not the best matching of prev
-    assert assigned_progress_term(inputs(prev_dist=prev, dist=now, assigned=held))[0].tolist() == pytest.approx([-1.0, 0.0])
-    gone = inputs(prev_dist=prev, dist=now, assigned=held, claimable=torch.tensor([[False, True]]))
-    assert assigned_progress_term(gone)[0].tolist() == pytest.approx([0.0, 0.0])  # robot 0's goal was just claimed

@@ -51,7 +51,6 @@ observation:
   hide_claimed: false           # mask claimed goals out of the other robots' observations
   movers: 0                     # nearest moving obstacles tracked per robot (centre, velocity; not in the paper); 0: none
   assignment: false             # one-hot of this robot's goal in the team's min-total-distance matching (not in the paper)
-  assignment_switch: 0.0        # metres a re-solved matching must save before it replaces the held one; 0: re-solved every step
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)
   occupied_goal: 0.0            # at a goal another robot holds (eq. 3)

@@ -98,15 +98,11 @@ def open_actor(path: str | Path):
     return session
 
 
-def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray, held: np.ndarray | None = None,
-                   switch_cost: float = 0.0) -> np.ndarray:
+def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """``[R, G]`` one-hot of the goal each of the ``robots`` (``[R]`` mask) gets in a
     minimum-total-``dist`` matching to distinct ``goals`` (``[G]`` mask); a robot left without one
     has a zero row. The matching of ``mrta.envs.rewards.assign_goals`` (the ``goal_assigned``
-    observation), solved by ``scipy.optimize.linear_sum_assignment``; with a ``switch_cost``
-    (m), the ``held`` one-hot of the last call is kept as ``mrta.envs.rewards.TeamMatching``
-    keeps it: unless the new matching is more than ``switch_cost`` shorter or the held one no
-    longer fits (fewer robots matched)."""
+    observation), solved by ``scipy.optimize.linear_sum_assignment``."""
     from scipy.optimize import linear_sum_assignment
 
     out = np.zeros(dist.shape, np.float32)
@@ -114,11 +110,6 @@ def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray, held
     if len(r) and len(g):
         rows, cols = linear_sum_assignment(dist[np.ix_(r, g)])
         out[r[rows], g[cols]] = 1.0
-    if switch_cost <= 0 or held is None:
-        return out
-    kept = held * robots[:, None] * goals[None, :]
-    if kept.sum() == out.sum() and (out * dist).sum() >= (kept * dist).sum() - switch_cost:
-        return kept.astype(np.float32)
     return out
 
 
@@ -266,9 +257,6 @@ class PolicyRunner:
         self.reach = float(lid["range_max"])
         self.assignment = ASSIGNMENT_INPUT in shapes
         """Whether the policy reads the team matching's goal (``observation.assignment``)."""
-        self.switch_cost = float(self.spec["observation"].get("assignment_switch", 0.0))
-        self.matching: np.ndarray | None = None
-        """The team matching of the last observation ``[R, G]`` (held: ``observation.assignment_switch``)."""
 
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -332,7 +320,6 @@ class PolicyRunner:
         dist, bearing = self._polar(pos, yaw, gpos)
         valid = ract[:, None] & gact[None, :]
         self.owner = np.full(self.G, -1)
-        self.matching = None
         self.done = np.zeros(self.R, dtype=bool)
         self.dist, self.bearing = dist, bearing
         self.lidar = self.resample(scan)
@@ -422,9 +409,7 @@ class PolicyRunner:
             "mover_mask": self.mover_obs[1],
         }
         if self.assignment:
-            self.matching = assigned_goals(self.dist, self.ract & ~self.done, self.gact & (self.owner < 0),
-                                           self.matching, self.switch_cost)
-            obs[ASSIGNMENT_INPUT] = self.matching[i]
+            obs[ASSIGNMENT_INPUT] = assigned_goals(self.dist, self.ract & ~self.done, self.gact & (self.owner < 0))[i]
         return obs
 
     def _policy(self, obs: dict[str, np.ndarray]) -> tuple[int, int]:

@@ -28,13 +28,7 @@ from mrta.envs.actions import commands, monitor_speed
 from mrta.envs.geometry import circle_sdf
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
-from mrta.envs.rewards import (
-    EVENT_TERMS,
-    RewardFunction,
-    RewardInputs,
-    TeamMatching,
-    assignment_one_hot,
-)
+from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs, assignment_one_hot
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.shield import candidates, shield
 from mrta.envs.sim import World
@@ -71,8 +65,6 @@ class MultiRobotEnv(EnvBase):
         """The stage each arena's next reset draws (``set_stage``)."""
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
-        self.matching = TeamMatching(num_envs, spec.robots.slots, spec.observation.assignment_switch, self.device)
-        """The team matching of the ``goal_assigned`` observation, held between steps."""
         self._shield_grid = candidates(spec.robots.max_linear_speed, spec.robots.max_angular_speed, self.device)
         self.scan_angles = beam_angles(spec.lidar.beams, device=self.device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
@@ -161,7 +153,6 @@ class MultiRobotEnv(EnvBase):
         valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
         lidar = self._sense(w.lidar(idx), w.robot_active[idx])
         self.observer.reset(idx, dist, bearing, lidar, valid)
-        self.matching.reset(idx)
 
     def refresh(self) -> TensorDictBase:
         """Restart every arena's observation history (and initial distances) from the world's
@@ -232,7 +223,6 @@ class MultiRobotEnv(EnvBase):
             lidar_min=lidar.amin(-1), robot_active=w.robot_active, time=w.time, t_max=w.t_max,
             control_period=self.spec.episode.control_period, claimable=claimable,
             driving=w.robot_active & ~w.robot_done, mover_gap=self._mover_gap(),
-            assigned=(self.matching.goal, self.matching.has) if self.spec.observation.assignment_switch > 0 else None,
         )
         reward, parts = self.rewards(inputs, ev.acting, ev.collided, ev.claimed, ev.occupied)
 
@@ -286,9 +276,8 @@ class MultiRobotEnv(EnvBase):
                 w.robot_pos, w.robot_yaw, w.robot_active, w.mov_pos, w.mov_vel, w.mov_r, w.mov_active,
                 self.spec.observation.movers, self.spec.lidar.range_max)
         if self.spec.observation.assignment:
-            goal, has = self.matching.update(
+            obs["goal_assigned"] = assignment_one_hot(
                 self.observer.dist, w.robot_active & ~w.robot_done, w.goal_active & (w.goal_owner < 0))
-            obs["goal_assigned"] = assignment_one_hot(goal, has, self.G)
         owner = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)  # [B, R, G]
         claimed_goal = torch.where(owner.any(-1), owner.float().argmax(-1), -1)
         agents = TensorDict(

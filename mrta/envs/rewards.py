@@ -59,10 +59,6 @@ class RewardInputs:
     mover_gap: Tensor
     """``[B, R]`` free distance from each robot to the nearest active moving obstacle (surface to
     surface, m; ``inf`` without one). World state the lidar does not give: for rewards only."""
-    assigned: tuple[Tensor, Tensor] | None = None
-    """The held team matching (``TeamMatching``: goal ``[B, R]``, has one ``[B, R]``) as the
-    last observation showed it, when ``observation.assignment_switch`` holds it between steps;
-    None: ``assigned_progress`` re-solves the matching."""
 
     def at_target(self, x: Tensor) -> Tensor:
         """``x[b, r, target[b, r]]`` for a ``[B, R, G]`` tensor."""
@@ -152,22 +148,18 @@ def assigned_progress_term(x: RewardInputs, *, scale: float = 10.0) -> Tensor:
     """Not in the paper: ``progress`` towards the goal the team's best allocation gives each robot
     instead of its nearest goal: the driving robots are matched to the unclaimed goals so that
     their summed straight-line distance one step earlier is smallest (``assign_goals``, re-solved
-    every step: the allocation of the Hungarian baselines; with ``observation.assignment_switch``
-    the held matching of the last observation instead, ``x.assigned``), and each robot earns
-    ``scale * (d_{t-1} - d_t)`` towards its match; 0 for a robot left without a goal."""
-    if x.assigned is None:
-        goal, has = assign_goals(x.prev_dist, x.driving, x.claimable)
-    else:
-        goal, has = x.assigned
-        has = has & x.driving & x.claimable.gather(1, goal)
+    every step: the allocation of the Hungarian baselines), and each robot earns ``scale * (d_{t-1}
+    - d_t)`` towards its match; 0 for a robot left without a goal."""
+    goal, has = assign_goals(x.prev_dist, x.driving, x.claimable)
     gain = x.prev_dist.gather(-1, goal.unsqueeze(-1)) - x.dist.gather(-1, goal.unsqueeze(-1))
     return torch.where(has, scale * gain.squeeze(-1), 0.0)
 
 
-def assignment_one_hot(goal: Tensor, has: Tensor, goals: int) -> Tensor:
-    """``[B, R, goals]``: 1 at each matched robot's ``goal`` ``[B, R]`` (where ``has``), 0
+def assignment_one_hot(cost: Tensor, robots: Tensor, goals: Tensor) -> Tensor:
+    """``[B, R, G]``: 1 at each matched robot's goal of ``assign_goals(cost, robots, goals)``, 0
     elsewhere (all 0 for a robot left without a goal): the ``goal_assigned`` observation."""
-    return torch.nn.functional.one_hot(goal, goals).float() * has.unsqueeze(-1)
+    goal, has = assign_goals(cost, robots, goals)
+    return torch.nn.functional.one_hot(goal, cost.shape[-1]).to(cost.dtype) * has.unsqueeze(-1)
 
 
 _PERMUTATIONS: dict[tuple[int, int, torch.device], Tensor] = {}
@@ -211,43 +203,6 @@ def assign_goals(cost: Tensor, robots: Tensor, goals: Tensor) -> tuple[Tensor, T
     robot_goal[rows, best] = torch.arange(R, device=cost.device).expand(B, -1)
     has[rows, best] = matched
     return robot_goal, has
-
-
-class TeamMatching:
-    """The team's matching kept from step to step, for ``B`` arenas of ``R`` robots.
-
-    ``update`` re-solves ``assign_goals`` every step but keeps the matching it holds unless the
-    new one shortens the summed distance by more than ``switch_cost`` metres, or the held one no
-    longer fits: a held goal was claimed, or it matches fewer robots than the new one (a robot
-    stopped or started, a goal appeared). So robots do not trade goals over a few centimetres of
-    detour, the way a team that commits to its allocation does not. ``switch_cost`` 0: the
-    matching is the one re-solved every step (``assign_goals`` alone).
-    """
-
-    def __init__(self, num_envs: int, robots: int, switch_cost: float, device: torch.device | str) -> None:
-        self.switch_cost = float(switch_cost)
-        self.goal = torch.zeros(num_envs, robots, dtype=torch.long, device=device)
-        """``[B, R]`` each robot's goal in the held matching (meaningful where ``has``)."""
-        self.has = torch.zeros(num_envs, robots, dtype=torch.bool, device=device)
-        """``[B, R]`` whether the robot has a goal in it."""
-
-    def reset(self, idx: Tensor) -> None:
-        """Forget the matching of arenas ``idx``: their next ``update`` takes the re-solved one."""
-        self.has = self.has.index_fill(0, idx, False)
-
-    def update(self, cost: Tensor, robots: Tensor, goals: Tensor) -> tuple[Tensor, Tensor]:
-        """The matching of the ``robots`` ``[B, R]`` to the ``goals`` ``[B, G]`` under ``cost``
-        ``[B, R, G]`` after this step (see the class), as ``assign_goals`` returns it; held."""
-        goal, has = assign_goals(cost, robots, goals)
-        if self.switch_cost > 0:
-            kept = self.has & robots & goals.gather(1, self.goal)
-            at = lambda g, h: (cost.gather(-1, g.unsqueeze(-1)).squeeze(-1) * h).sum(-1)  # noqa: E731
-            fits = kept.sum(-1) == has.sum(-1)
-            switch = ~fits | (at(goal, has) < at(self.goal, kept) - self.switch_cost)
-            goal = torch.where(switch.unsqueeze(-1), goal, self.goal)
-            has = torch.where(switch.unsqueeze(-1), has, kept)
-        self.goal, self.has = goal, has
-        return goal, has
 
 
 def _resolve(name: str) -> TermFn:

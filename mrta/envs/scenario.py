@@ -198,9 +198,6 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(s.lidar.beams >= 4, "lidar.beams", f"must be >= 4, got {s.lidar.beams}")
     need(s.observation.history >= 1, "observation.history", f"must be >= 1, got {s.observation.history}")
     need(s.observation.movers >= 0, "observation.movers", f"must be >= 0, got {s.observation.movers}")
-    switch = s.observation.assignment_switch
-    need(math.isfinite(switch) and switch >= 0, "observation.assignment_switch", f"must be a finite number >= 0, got {switch}")
-    need(switch == 0 or s.observation.assignment, "observation.assignment_switch", "needs observation.assignment: true")
     bins = s.lidar_bins
     need(bins >= 1 and s.lidar.beams % bins == 0, "observation.lidar_bins",
          f"must divide lidar.beams={s.lidar.beams}, got {bins}")

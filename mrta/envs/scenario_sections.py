@@ -165,10 +165,6 @@ class Observation:
     without one; not in the paper, docs/paper-deviations.md): the matching the ``assigned_progress``
     reward pays progress towards, which every robot can solve from what it already shares with
     its team (poses, goals, claims)."""
-    assignment_switch: float = 0.0
-    """Metres the re-solved matching must shorten the team's summed distance by before it
-    replaces the one held from the last step (``mrta.envs.rewards.TeamMatching``; the held
-    matching is then also the one ``assigned_progress`` pays); 0: re-solved every step."""
 
 
 @dataclass(frozen=True)
