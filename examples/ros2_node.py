@@ -35,9 +35,10 @@ from mrta.deploy.bags import goals_of, pose_of, scan_of, topic, tracks_of
 
 class PolicyNode(Node):
     def __init__(self, policy: str, robot: int, team: list[str], tracks: str, stop_distance: float | None,
-                 mover_shield: float | None) -> None:
+                 mover_shield: float | None, stall_recovery: float | None) -> None:
         super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
-        self.runner = PolicyRunner(policy, robot=robot, stop_distance=stop_distance, mover_shield=mover_shield)
+        self.runner = PolicyRunner(policy, robot=robot, stop_distance=stop_distance, mover_shield=mover_shield,
+                                   stall_recovery=stall_recovery)
         self.robot, self.team = robot, team
         self.scan: LaserScan | None = None
         self.poses = np.full((len(team), 3), np.nan)
@@ -91,12 +92,14 @@ def main() -> None:
                    help="collision monitor margin (m): the linear command capped short of the scan's returns")
     p.add_argument("--mover-shield", type=float, default=None,
                    help="mover shield horizon (s): commands that would come near a tracked mover replaced")
+    p.add_argument("--stall-recovery", type=float, default=None,
+                   help="stall recovery turn (s): a robot that stayed within 2 cm for 2 s turns in place this long")
     a = p.parse_args()
-    for name in ("stop_distance", "mover_shield"):
+    for name in ("stop_distance", "mover_shield", "stall_recovery"):
         if getattr(a, name) is not None and not getattr(a, name) > 0:
             p.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(a, name)}")
     rclpy.init()
-    node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield)
+    node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield, a.stall_recovery)
     try:
         rclpy.spin(node)
     finally:

@@ -367,3 +367,40 @@ def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
     res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
                           f"out={tmp_path / 'o2'}", "mover_shield=0"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "mover_shield must be > 0" in res.stderr and not (tmp_path / "o2").exists()
+
+
+def test_runner_recovers_from_a_stall_as_the_env_does():
+    """The runner's ``StallTurn`` and the env's ``StallRecovery`` give the same commands on a
+    robot that alternates between creeping, standing still and moving on; ``PolicyRunner``
+    applies it to the policy's command."""
+    from mrta.deploy import runner as deploy
+    from mrta.envs import recovery
+
+    assert (deploy.STALL_SECONDS, deploy.STALL_RADIUS) == (recovery.STALL_SECONDS, recovery.STALL_RADIUS)
+    rng = np.random.default_rng(1)
+    env_side = recovery.StallRecovery(1, 1, seconds=0.7, turn_rate=0.91, dt=0.1, device="cpu")
+    ours = deploy.StallTurn(0.7, 0.91, 0.1)
+    pos = np.array([1.0, 1.0])
+    env_side.reset(torch.tensor([0]), torch.tensor(pos, dtype=torch.float32).view(1, 1, 2))
+    ours.reset(pos)
+    turns = 0
+    for t in range(400):
+        pos = pos + (rng.normal(0, 0.03, 2) if (t // 60) % 2 else rng.normal(0, 0.002, 2))  # moving / creeping
+        pos = pos.astype(np.float32).astype(np.float64)  # the same numbers on both sides
+        scan = rng.uniform(0.2, 3.5, 90).astype(np.float32)
+        v, w = float(rng.uniform(0, 0.26)), float(rng.uniform(-1.8, 1.8))
+        a, b = env_side(torch.tensor([[v]]), torch.tensor([[w]]), torch.tensor(pos, dtype=torch.float32).view(1, 1, 2),
+                        torch.tensor([[True]]), torch.tensor(scan).view(1, 1, -1))
+        got = ours(v, w, pos, scan)
+        assert got == pytest.approx((float(a), float(b)), abs=1e-6)
+        turns += got[0] == 0.0
+    assert turns >= 7 * 3  # several turns of 7 steps
+    still = LaserScan(np.full(360, 1.0), angle_min=0.0, angle_increment=2 * math.pi / 360, range_min=0.12, range_max=3.5)
+    poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
+    plain, recovering = PolicyRunner(ACTOR), PolicyRunner(ACTOR, stall_recovery=0.5)
+    cmds = [plain.reset(still, poses, goals)] + [plain.act(still, poses, goals) for _ in range(25)]
+    rec = [recovering.reset(still, poses, goals)] + [recovering.act(still, poses, goals) for _ in range(25)]
+    assert rec[:19] == cmds[:19] and rec[24:] == cmds[24:]  # the pose never changes: a stall at the 20th command
+    assert all(c[0] == 0.0 and abs(c[1]) == pytest.approx(0.5 * plain.w_max) for c in rec[19:24])
+    with pytest.raises(ValueError, match="stall_recovery must be a turn time > 0"):
+        PolicyRunner(ACTOR, stall_recovery=0.0)

@@ -16,7 +16,8 @@ this robot (scipy). Goal claims are tracked from the
 poses as the simulator does (a driving robot within ``goals.tolerance`` of an unclaimed goal
 claims the nearest one and parks there); a parked robot gets ``(0, 0)``. A scenario with
 ``robots.stop_distance`` passes the linear command through the simulator's collision monitor,
-one with ``robots.mover_shield`` through its mover shield first (reading ``movers``).
+one with ``robots.mover_shield`` through its mover shield first (reading ``movers``), one with
+``robots.stall_recovery`` through its stall recovery before both.
 
 Only numpy, onnxruntime and (for ``observation.assignment``) scipy are imported (no torch). The scenario parameters the observation
 needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
@@ -111,6 +112,37 @@ def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> n
         rows, cols = linear_sum_assignment(dist[np.ix_(r, g)])
         out[r[rows], g[cols]] = 1.0
     return out
+
+
+STALL_SECONDS, STALL_RADIUS = 2.0, 0.02
+"""``mrta.envs.recovery``'s stall test (tests/test_deploy.py keeps them equal): this module imports no torch."""
+
+
+class StallTurn:
+    """One robot's ``mrta.envs.recovery.StallRecovery``: once the robot has stayed within
+    ``STALL_RADIUS`` of one point for ``STALL_SECONDS`` while driving, ``seconds`` of turning in
+    place at ``turn_rate`` towards the more open half of its scan replace its commands."""
+
+    def __init__(self, seconds: float, turn_rate: float, dt: float) -> None:
+        self.wait, self.turn, self.turn_rate = max(1, round(STALL_SECONDS / dt)), max(1, round(seconds / dt)), turn_rate
+        self.reset(np.zeros(2))
+
+    def reset(self, pos: np.ndarray) -> None:
+        self.anchor, self.still, self.left, self.direction = np.array(pos, dtype=np.float64), 0, 0, 0.0
+
+    def __call__(self, v: float, w: float, pos: np.ndarray, ranges: np.ndarray) -> tuple[float, float]:
+        """This step's command of a driving robot at ``pos`` with the pooled scan ``ranges``."""
+        if np.linalg.norm(pos - self.anchor) > STALL_RADIUS:
+            self.anchor, self.still = np.array(pos, dtype=np.float64), 0
+        else:
+            self.still += 1
+        left = self.left
+        if self.still >= self.wait and left == 0:
+            n = len(ranges)
+            self.direction = 1.0 if ranges[1 : n // 2].sum() >= ranges[n // 2 + 1 :].sum() else -1.0
+            self.still, left = 0, self.turn
+        self.left = max(left - 1, 0)
+        return (0.0, self.direction * self.turn_rate) if left > 0 else (v, w)
 
 
 def monitor_speed(v: float, omega: float, ranges: np.ndarray, angles: np.ndarray, radius: float,
@@ -209,10 +241,13 @@ class PolicyRunner:
         mover_shield: a mover-shield horizon (s, > 0) instead of the scenario's
             ``robots.mover_shield`` (None: the scenario's, off by default); ``act`` then needs the
             tracked ``movers``.
+        stall_recovery: a stall-recovery turn time (s, > 0) instead of the scenario's
+            ``robots.stall_recovery`` (None: the scenario's, off by default).
     """
 
     def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None,
-                 stop_distance: float | None = None, mover_shield: float | None = None) -> None:
+                 stop_distance: float | None = None, mover_shield: float | None = None,
+                 stall_recovery: float | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
@@ -242,6 +277,11 @@ class PolicyRunner:
         self.mover_shield = None if shield is None else float(shield)
         """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
         self.shield_margin = float(r.get("mover_shield_margin", 0.05))
+        if stall_recovery is not None and not stall_recovery > 0:
+            raise ValueError(f"stall_recovery must be a turn time > 0 (s), got {stall_recovery}")
+        turn = r.get("stall_recovery") if stall_recovery is None else stall_recovery
+        self.recovery = None if turn is None else StallTurn(float(turn), 0.5 * self.w_max, self.dt)
+        """The stall recovery (``robots.stall_recovery``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
@@ -328,6 +368,8 @@ class PolicyRunner:
         self.scan_h = np.repeat(np.stack((self.lidar, np.zeros_like(self.lidar)))[None], self.H, axis=0)  # [H, 2, L]
         self.ract, self.gact = ract, gact
         self.steps = 0
+        if self.recovery is not None:
+            self.recovery.reset(self.pose[0])
         if self.state_shape is not None:
             self.state = np.zeros((1, *self.state_shape), np.float32)  # an episode starts from zero
         self.last_observation = self._observation(0.0)
@@ -382,6 +424,8 @@ class PolicyRunner:
         if self.done[self.robot]:
             return 0.0, 0.0
         v, w = self.twist(*self._policy(self.last_observation))
+        if self.recovery is not None:  # the simulator's recovery, before its shield and monitor
+            v, w = self.recovery(v, w, self.pose[0], self.lidar)
         if self.mover_shield is not None:  # the simulator's shield, before its monitor
             v, w = shield_command(v, w, *self.pose, self.tracks, self.lidar, self.scan_angles, self.resample.range_max,
                                   self.radius, self.v_max, self.w_max, self.mover_shield, self.shield_margin, self.dt)

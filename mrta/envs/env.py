@@ -28,6 +28,7 @@ from mrta.envs.actions import commands, monitor_speed
 from mrta.envs.geometry import circle_sdf
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
+from mrta.envs.recovery import StallRecovery
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs, assignment_one_hot
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.shield import candidates, shield
@@ -66,6 +67,11 @@ class MultiRobotEnv(EnvBase):
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
         self._shield_grid = candidates(spec.robots.max_linear_speed, spec.robots.max_angular_speed, self.device)
+        r = spec.robots
+        self.recovery = None if r.stall_recovery is None else StallRecovery(
+            num_envs, r.slots, seconds=r.stall_recovery, turn_rate=0.5 * r.max_angular_speed,
+            dt=spec.episode.control_period, device=self.device)
+        """The stall recovery of ``robots.stall_recovery`` (None: off)."""
         self.scan_angles = beam_angles(spec.lidar.beams, device=self.device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
         self.R, self.G = spec.robots.slots, spec.goals.slots
@@ -153,6 +159,8 @@ class MultiRobotEnv(EnvBase):
         valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
         lidar = self._sense(w.lidar(idx), w.robot_active[idx])
         self.observer.reset(idx, dist, bearing, lidar, valid)
+        if self.recovery is not None:
+            self.recovery.reset(idx, w.robot_pos[idx])
 
     def refresh(self) -> TensorDictBase:
         """Restart every arena's observation history (and initial distances) from the world's
@@ -200,6 +208,8 @@ class MultiRobotEnv(EnvBase):
         w = self.world
         v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
         r = self.spec.robots
+        if self.recovery is not None:  # first: the shield and the monitor judge its turns too
+            v, omega = self.recovery(v, omega, w.robot_pos, w.robot_active & ~w.robot_done, self.observer.lidar)
         if r.mover_shield is not None:  # before the monitor, which still caps what the shield chose
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, w.robot_active & ~w.robot_done, r.radius,
                               w.moving_discs(), self.observer.lidar, self.scan_angles, self.spec.lidar.range_max,

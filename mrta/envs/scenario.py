@@ -160,6 +160,9 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(shield is None or shield > 0, "robots.mover_shield", f"must be null or a horizon > 0 (s), got {shield}")
     need(s.robots.mover_shield_margin >= 0, "robots.mover_shield_margin",
          f"must be >= 0 (m), got {s.robots.mover_shield_margin}")
+    turn = s.robots.stall_recovery
+    need(turn is None or (math.isfinite(turn) and turn > 0), "robots.stall_recovery",
+         f"must be null or a turn time > 0 (s), got {turn}")
     non_negative = {
         "moving_obstacles.speed": s.moving_obstacles.speed_range[0],
         "lidar.range_min": s.lidar.range_min,

@@ -43,6 +43,11 @@ class Robots:
     gets from a tracker. ``null``: off."""
     mover_shield_margin: float = 0.05
     """Mover shield: the free distance (m) a command must keep from every mover to pass unchanged."""
+    stall_recovery: float | None = None
+    """Stall recovery (s): a driving robot that stayed within 2 cm of one point for 2 s turns in
+    place this long at half ``max_angular_speed``, towards the more open half of its scan, before
+    the policy drives again (``mrta.envs.recovery``; the monitor and the shield still judge the
+    turn). ``null``: off."""
 
 
 @dataclass(frozen=True)
