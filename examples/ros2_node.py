@@ -21,6 +21,7 @@ the episode (``PolicyRunner.reset``); a new ``/goals`` message starts a new one.
 from __future__ import annotations
 
 import argparse
+import math
 
 import numpy as np
 import rclpy
@@ -96,8 +97,8 @@ def main() -> None:
                    help="stall recovery turn (s): a robot that stayed within 2 cm for 2 s turns in place this long")
     a = p.parse_args()
     for name in ("stop_distance", "mover_shield", "stall_recovery"):
-        if getattr(a, name) is not None and not getattr(a, name) > 0:
-            p.error(f"--{name.replace('_', '-')} must be > 0, got {getattr(a, name)}")
+        if getattr(a, name) is not None and not (math.isfinite(getattr(a, name)) and getattr(a, name) > 0):
+            p.error(f"--{name.replace('_', '-')} must be > 0 and finite, got {getattr(a, name)}")
     rclpy.init()
     node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield, a.stall_recovery)
     try:

@@ -37,8 +37,9 @@ def test_a_stalled_robot_turns_for_the_recovery_time_then_the_policy_drives_agai
     stalled = round(recovery.STALL_SECONDS / 0.1)  # the 20th step without moving starts the turn
     assert cmds[: stalled - 1] == [(0.2, -0.3)] * (stalled - 1)
     assert cmds[stalled - 1 : stalled + 4] == [(0.0, -0.9)] * 5  # 0.5 s to the right: more room there
-    assert cmds[stalled + 4 : 2 * stalled - 1] == [(0.2, -0.3)] * (stalled - 5)  # the policy again
-    assert cmds[2 * stalled - 1] == (0.0, -0.9)  # still stuck: another turn, a stall later
+    again = stalled + 4 + stalled - 1  # the policy drives for another stall time after the turn
+    assert cmds[stalled + 4 : again] == [(0.2, -0.3)] * (stalled - 1)
+    assert cmds[again : again + 5] == [(0.0, -0.9)] * 5  # still stuck: another turn
     assert all(float(a[0, 1]) == pytest.approx(0.2) and float(b[0, 1]) == pytest.approx(-0.3) for a, b in out)  # untouched
     parked = StallRecovery(1, 2, seconds=0.5, turn_rate=0.9, dt=0.1, device="cpu")
     for _ in range(30):

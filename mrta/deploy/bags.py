@@ -334,8 +334,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"tracks must name a topic, got {cfg.tracks!r}")
         for key in ("stop_distance", "mover_shield", "stall_recovery"):
             value = getattr(cfg, key)
-            if value is not None and not value > 0:  # the builder has checked it is a number
-                raise ConfigError(f"{key} must be > 0, got {value!r}")
+            if value is not None and not (math.isfinite(value) and value > 0):  # the builder has checked it is a number
+                raise ConfigError(f"{key} must be > 0 and finite, got {value!r}")
         done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
                       stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
                       stall_recovery=cfg.stall_recovery)

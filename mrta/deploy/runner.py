@@ -140,7 +140,9 @@ class StallTurn:
         if self.still >= self.wait and left == 0:
             n = len(ranges)
             self.direction = 1.0 if ranges[1 : n // 2].sum() >= ranges[n // 2 + 1 :].sum() else -1.0
-            self.still, left = 0, self.turn
+            left = self.turn
+        if left > 0:
+            self.still = 0  # the stall clock runs while the policy drives
         self.left = max(left - 1, 0)
         return (0.0, self.direction * self.turn_rate) if left > 0 else (v, w)
 
@@ -277,7 +279,7 @@ class PolicyRunner:
         self.mover_shield = None if shield is None else float(shield)
         """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
         self.shield_margin = float(r.get("mover_shield_margin", 0.05))
-        if stall_recovery is not None and not stall_recovery > 0:
+        if stall_recovery is not None and not (math.isfinite(stall_recovery) and stall_recovery > 0):
             raise ValueError(f"stall_recovery must be a turn time > 0 (s), got {stall_recovery}")
         turn = r.get("stall_recovery") if stall_recovery is None else stall_recovery
         self.recovery = None if turn is None else StallTurn(float(turn), 0.5 * self.w_max, self.dt)

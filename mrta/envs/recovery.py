@@ -3,9 +3,10 @@
 A deterministic policy can dither in front of an obstacle (turning left, then right, then left,
 linear speed zero) or keep asking for a speed the collision monitor refuses, until the episode
 times out. A navigation stack's recovery behaviour breaks that: when a driving robot has stayed
-within ``STALL_RADIUS`` of one point for ``STALL_SECONDS``, it turns in place for ``seconds`` at
-half its top turn rate towards the side of its scan with more room (the summed readings of the
-left half against the right), then the policy drives again. Turning in place moves no disc, so
+within ``STALL_RADIUS`` of one point for ``STALL_SECONDS`` of the policy's commands, it turns in
+place for ``seconds`` at half its top turn rate towards the side of its scan with more room (the
+summed readings of the left half against the right), then the policy drives again, for at least
+``STALL_SECONDS`` before another turn. Turning in place moves no disc, so
 the collision monitor and the mover shield after it still judge every command.
 
 Its inputs are what a robot has: its own position (odometry) and its scan.
@@ -70,9 +71,9 @@ class StallRecovery:
         still = torch.where(moved, 0, self.still + 1)
         start = driving & (still >= self.wait) & (self.left == 0)
         self.direction = torch.where(start, open_side(ranges), self.direction)
-        self.still = torch.where(start, 0, still)
         left = torch.where(start, self.turn, self.left)
         turning = (left > 0) & driving
+        self.still = torch.where(turning, 0, still)  # the stall clock runs while the policy drives
         self.left = (left - 1).clamp_min(0)
         v = torch.where(turning, 0.0, v)
         w = torch.where(turning, self.direction * self.turn_rate, w)

@@ -62,6 +62,7 @@ class StageTable:
             "robots.stop_distance": (stage.robots.stop_distance, base.robots.stop_distance),
             "robots.mover_shield": (stage.robots.mover_shield, base.robots.mover_shield),
             "robots.mover_shield_margin": (stage.robots.mover_shield_margin, base.robots.mover_shield_margin),
+            "robots.stall_recovery": (stage.robots.stall_recovery, base.robots.stall_recovery),
             "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
             "sim": (stage.sim, base.sim),
         }
