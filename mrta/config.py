@@ -73,15 +73,26 @@ def to_dict(spec: Any) -> dict[str, Any]:
 
 
 def nest(flat: dict[str, Any]) -> dict[str, Any]:
-    """``{"a.b": 1}`` to ``{"a": {"b": 1}}``."""
+    """``{"a.b": 1}`` to ``{"a": {"b": 1}}``; ``ConfigError`` naming both keys where one sets
+    a value that another key needs as a section (``a=1`` with ``a.b=2``)."""
     out: dict[str, Any] = {}
     for key, value in flat.items():
-        parts = key.split(".")
+        *sections, name = key.split(".")
         node = out
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
+        for p in sections:
+            if p in node and not isinstance(node[p], dict):
+                _conflict(flat, key)
+            node[p] = dict(node.get(p, {}))  # a copy: the caller's own dicts stay as they were
+            node = node[p]
+        if isinstance(node.get(name), dict):
+            _conflict(flat, key)
+        node[name] = value
     return out
+
+
+def _conflict(flat: dict[str, Any], key: str) -> typing.NoReturn:
+    other = next(k for k in flat if k != key and (k.startswith(f"{key}.") or key.startswith(f"{k}.")))
+    raise ConfigError(f"overrides {other!r} and {key!r} conflict: one sets a value the other needs as a section")
 
 
 def merge(base: dict[str, Any], over: dict[str, Any], replace: tuple[str, ...] = ()) -> dict[str, Any]:

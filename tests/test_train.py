@@ -12,7 +12,7 @@ import pytest
 import torch
 from conftest import train_then_sigterm
 
-from mrta.config import ConfigError, to_dict
+from mrta.config import ConfigError, nest, to_dict
 from mrta.models.policy import encoder_of
 from mrta.train.checkpoint import CheckpointManager, atomic_save, load
 from mrta.train.cli import main
@@ -174,6 +174,17 @@ def test_bad_config_exits_nonzero_and_creates_nothing(tmp_path, capsys, arg, mat
     err = capsys.readouterr().err
     assert "error" in err and re.search(match, err), err
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("flat", [{"ppo": 1, "ppo.lr": 2}, {"ppo.lr": 2, "ppo": 1}, {"": None, ".": None}])
+def test_a_value_and_a_section_at_one_key_is_a_config_error(flat):
+    with pytest.raises(ConfigError, match="conflict"):
+        nest(flat)
+
+
+def test_nest_leaves_the_callers_dicts_alone():
+    flat = {"ppo": {"lr": 1}, "ppo.gamma": 0.9}
+    assert nest(flat) == {"ppo": {"lr": 1, "gamma": 0.9}} and flat["ppo"] == {"lr": 1}
 
 
 def test_unknown_loss_is_a_config_error():

@@ -90,7 +90,7 @@ class ScenarioSpec:
 
     def replace(self, **overrides: Any) -> ScenarioSpec:
         """A copy with ``section.key=value`` (or whole-section dict) overrides, re-validated."""
-        return from_dict(merge(to_dict(self), nest(overrides), replace=("terms",)))
+        return from_dict(merge(to_dict(self), _nest(overrides), replace=("terms",)))
 
 
 # -- loading --------------------------------------------------------------------------------
@@ -129,7 +129,14 @@ def load_scenario(scenario: str | Path | dict[str, Any] | ScenarioSpec, **overri
         except ConfigError as e:
             raise ScenarioError(str(e)) from None
         base.setdefault("name", path.stem)
-    return from_dict(merge(base, nest(overrides), replace=("terms",)))
+    return from_dict(merge(base, _nest(overrides), replace=("terms",)))
+
+
+def _nest(overrides: dict[str, Any]) -> dict[str, Any]:
+    try:
+        return nest(overrides)
+    except ConfigError as e:
+        raise ScenarioError(str(e)) from None
 
 
 def _check_ranges(s: ScenarioSpec) -> None:
@@ -163,6 +170,8 @@ def _check_ranges(s: ScenarioSpec) -> None:
     turn = s.robots.stall_recovery
     need(turn is None or (math.isfinite(turn) and turn > 0), "robots.stall_recovery",
          f"must be null or a turn time > 0 (s), got {turn}")
+    unmatched = s.reward.goal_unmatched
+    need(unmatched is None or math.isfinite(unmatched), "reward.goal_unmatched", f"must be null or finite, got {unmatched}")
     non_negative = {
         "moving_obstacles.speed": s.moving_obstacles.speed_range[0],
         "lidar.range_min": s.lidar.range_min,
