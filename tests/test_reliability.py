@@ -143,7 +143,8 @@ def test_bad_policy_files_and_bags_are_one_line(tmp_path):
 
     other = helper.make_model(helper.make_graph(
         [helper.make_node("Identity", ["x"], ["y"])], "g",
-        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])], [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])]))
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])], [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])]),
+        opset_imports=[helper.make_opsetid("", 17)])  # a released opset: onnx's default may be ahead of onnxruntime
     onnx.save(other, tmp_path / "other.onnx")
     (tmp_path / "random.onnx").write_bytes(os.urandom(2048))
     (tmp_path / "dir.onnx").mkdir()
@@ -270,7 +271,7 @@ SECTIONS = {
     "spawn": ["obstacle_gap", "robot_clearance", "goal_clearance", "min_robot_goal_distance", "moving_clearance"],
     "episode": ["t_max", "control_period", "collision_rule"], "lidar": ["beams", "range_min", "range_max", "noise_std"],
     "observation": ["history", "lidar_bins", "claimed_flags", "hide_claimed"],
-    "reward": ["goal", "occupied_goal", "collision", "terms"], "sim": ["backend", "compile"],
+    "reward": ["goal", "goal_unmatched", "occupied_goal", "collision", "terms"], "sim": ["backend", "compile"],
 }
 garbage = st.recursive(
     st.none() | st.booleans() | st.integers(-10, 400) | st.floats(allow_nan=True, allow_infinity=True)
