@@ -34,6 +34,7 @@ def inputs(**kw):
         t_max=torch.tensor([120.0]),
         control_period=0.1,
         claimable=torch.tensor([[True, True]]),
+        goal_owner=torch.tensor([[-1, -1]]),
         driving=torch.tensor([[True, True]]),
         mover_gap=torch.tensor([[0.25, torch.inf]]),
     )
@@ -103,6 +104,39 @@ def test_parts_sum_to_reward_and_weights_apply():
     total = sum(parts[k] for k in parts.keys())
     assert torch.allclose(total, td["next", "agents", "reward"], atol=1e-5)
     assert set(parts.keys()) == {"distance", "obstacle", "goal", "occupied_goal", "collision"}
+
+
+def _claim_on_a_line(**reward):
+    """Robot 0 at x = 1.2 stands within tolerance of goal A (x = 1.0) and claims it in one step;
+    robot 1 (x = 0.5) is 0.5 m from A. Matching r0 -> B (x = 2.0), r1 -> A costs 0.8 + 0.5 =
+    1.3 < 0.2 + 1.5: the team's matching gave A to robot 1."""
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, reward=reward)
+    place(env, robots=[(1.2, 1.0, 0.0), (0.5, 1.0, 0.0)], goals=[(1.0, 1.0), (2.0, 1.0)])
+    return step(env, MID, MID)
+
+
+@pytest.mark.parametrize("unmatched", [None, 30.0])
+def test_claiming_a_goal_the_matching_gave_another_robot(unmatched):
+    nxt = _claim_on_a_line(goal_unmatched=unmatched)
+    assert nxt["agents", "reached_goal"][0, :2, 0].tolist() == [True, False]
+    expected = 100.0 if unmatched is None else unmatched
+    assert nxt["agents", "reward"][0, 0, 0].item() == pytest.approx(expected)
+    assert nxt["agents", "reward_terms", "goal"][0, 0, 0].item() == pytest.approx(expected)
+
+
+def test_claiming_the_matched_goal_keeps_the_goal_reward():
+    # robot 1 far off to the right: now robot 0 -> A, robot 1 -> B is the matching
+    env = empty_env(robots={"count": 2}, goals={"count": 2}, reward={"goal_unmatched": 30.0})
+    place(env, robots=[(1.2, 1.0, 0.0), (2.5, 3.0, 0.0)], goals=[(1.0, 1.0), (2.0, 1.0)])
+    nxt = step(env, MID, MID)
+    assert nxt["agents", "reached_goal"][0, 0, 0].item()
+    assert nxt["agents", "reward"][0, 0, 0].item() == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_goal_unmatched_must_be_finite(bad):
+    with pytest.raises(ScenarioError, match="reward.goal_unmatched"):
+        load_scenario("full", reward={"goal_unmatched": bad})
 
 
 def test_motion_reward_matches_terms_by_hand():

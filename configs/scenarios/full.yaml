@@ -54,6 +54,7 @@ observation:
   assignment: false             # one-hot of this robot's goal in the team's min-total-distance matching (not in the paper)
 reward:
   goal: 100.0                   # reaching an unclaimed goal (eq. 3)
+  goal_unmatched: null          # instead of goal, for a claim the team's matching gave another robot; null: goal
   occupied_goal: 0.0            # at a goal another robot holds (eq. 3)
   collision: -100.0             # any collision (eq. 3)
   terms:                        # motion terms, summed while driving (eq. 3)

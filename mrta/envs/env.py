@@ -231,7 +231,7 @@ class MultiRobotEnv(EnvBase):
             dist=dist, bearing=bearing, dist0=self.observer.dist0, prev_dist=prev_dist,
             target=masked.argmin(-1), has_target=claimable.any(-1, keepdim=True).expand(-1, self.R),
             lidar_min=lidar.amin(-1), robot_active=w.robot_active, time=w.time, t_max=w.t_max,
-            control_period=self.spec.episode.control_period, claimable=claimable,
+            control_period=self.spec.episode.control_period, claimable=claimable, goal_owner=w.goal_owner,
             driving=w.robot_active & ~w.robot_done, mover_gap=self._mover_gap(),
         )
         reward, parts = self.rewards(inputs, ev.acting, ev.collided, ev.claimed, ev.occupied)

@@ -54,6 +54,8 @@ class RewardInputs:
     """Seconds per step."""
     claimable: Tensor
     """``[B, G]`` active goals nobody holds (after this step's claims)."""
+    goal_owner: Tensor
+    """``[B, G]`` the robot holding each goal after this step's claims (-1: free)."""
     driving: Tensor
     """``[B, R]`` robots still driving after this step (active, not parked on a goal)."""
     mover_gap: Tensor
@@ -155,6 +157,17 @@ def assigned_progress_term(x: RewardInputs, *, scale: float = 10.0) -> Tensor:
     return torch.where(has, scale * gain.squeeze(-1), 0.0)
 
 
+def matched_claims(x: RewardInputs, acting: Tensor, claimed: Tensor) -> Tensor:
+    """``[B, R]``: the ``claimed`` robots whose goal is the one the team's matching gave them at
+    the start of the step: ``assign_goals`` over the robots then ``acting``, the goals then free
+    and the distances then (``prev_dist``), the same matching as the ``goal_assigned`` they saw."""
+    R = claimed.shape[1]
+    mine = x.goal_owner.unsqueeze(1) == torch.arange(R, device=claimed.device).view(1, R, 1)  # [B, R, G]
+    taken_now = (mine & claimed.unsqueeze(-1)).any(1)  # [B, G]
+    goal, has = assign_goals(x.prev_dist, acting, x.claimable | taken_now)
+    return claimed & has & mine.gather(-1, goal.unsqueeze(-1)).squeeze(-1)
+
+
 def assignment_one_hot(cost: Tensor, robots: Tensor, goals: Tensor) -> Tensor:
     """``[B, R, G]``: 1 at each matched robot's goal of ``assign_goals(cost, robots, goals)``, 0
     elsewhere (all 0 for a robot left without a goal): the ``goal_assigned`` observation."""
@@ -245,6 +258,7 @@ class RewardFunction:
             self.fns.append(fn)
             self.params.append(params)
         self.event = {"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision}
+        self.goal_unmatched = cfg.goal_unmatched
         self.weights = self._weights(cfg).to(device).expand(num_envs, -1).clone()
         self.stage_weights_by_id: dict[int, Tensor] = {0: self.weights[0].clone()}
         """Weights of each stage a reset may draw, by stage id (see ``MultiRobotEnv.set_stage``)."""
@@ -264,8 +278,9 @@ class RewardFunction:
         for i, name in enumerate(self.names):
             if {k: v for k, v in cfg.terms[name].items() if k != "weight"} != self.params[i]:
                 raise ScenarioError(f"reward.terms.{name}: only the weight may change between stages")
-        if {"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision} != self.event:
-            raise ScenarioError("reward.goal/occupied_goal/collision cannot change between stages")
+        if ({"goal": cfg.goal, "occupied_goal": cfg.occupied_goal, "collision": cfg.collision} != self.event
+                or cfg.goal_unmatched != self.goal_unmatched):
+            raise ScenarioError("reward.goal/goal_unmatched/occupied_goal/collision cannot change between stages")
         return weights.to(self.weights.device)
 
     def set_stages(self, weights: dict[int, Tensor]) -> None:
@@ -296,5 +311,10 @@ class RewardFunction:
         for name, mask in (("goal", ev_goal), ("occupied_goal", ev_occ), ("collision", ev_collide)):
             value = mask.float() * self.event[name]
             parts[name] = value
+            total = total + value
+        if self.goal_unmatched is not None:  # a claim of a goal the matching gave another robot
+            unmatched = ev_goal & ~matched_claims(x, acting, claimed)
+            value = unmatched.float() * (self.goal_unmatched - self.event["goal"])
+            parts["goal"] = parts["goal"] + value
             total = total + value
         return total, parts

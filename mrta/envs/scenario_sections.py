@@ -176,6 +176,10 @@ class Observation:
 class Reward:
     goal: float = 100.0
     """Reward for reaching an unclaimed goal (eq. 3)."""
+    goal_unmatched: float | None = None
+    """Reward instead of ``goal`` for claiming a goal that the team's minimum-total-distance
+    matching (``observation.assignment``'s) gave another robot at the start of the step; null:
+    ``goal`` for every claim (the paper). Not in the paper: docs/paper-deviations.md."""
     occupied_goal: float = 0.0
     """Reward, instead of the motion terms, while at a goal another robot holds (eq. 3)."""
     collision: float = -100.0
