@@ -338,8 +338,9 @@ def test_runner_applies_the_mover_shield_to_tracked_movers():
 
 
 def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
-    """``stop_distance=``/``mover_shield=``: the replayed commands are those of runners with the
-    monitor and the shield reading the bag's tracks, and they change some of the policy's."""
+    """``stop_distance=``/``mover_shield=``/``held_goal_margin=``: the replayed commands are those
+    of runners with the monitor, the shield (reading the bag's tracks) and the keep-out, and they
+    change some of the policy's."""
     pytest.importorskip("rosbags")
     from rosbags.highlevel import AnyReader
 
@@ -348,14 +349,15 @@ def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
     script = str(ROOT / "scripts" / "replay_bag.py")
     res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
                           f"out={tmp_path / 'out'}", f"robots=[{','.join(robots)}]", "stop_distance=0.1",
-                          "mover_shield=3.0"], capture_output=True, text=True, timeout=300)
+                          "mover_shield=3.0", "held_goal_margin=0.01"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     sent: dict[str, list] = {f"/{ns}/cmd_vel": [] for ns in robots}
     with AnyReader([tmp_path / "out"]) as reader:
         for conn, _, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             sent[conn.topic].append((msg.linear.x, msg.angular.z))
-    runners = [PolicyRunner(ACTOR, robot=i, stop_distance=0.1, mover_shield=3.0) for i in range(4)]  # wide: both act
+    runners = [PolicyRunner(ACTOR, robot=i, stop_distance=0.1, mover_shield=3.0, held_goal_margin=0.01)
+               for i in range(4)]  # wide: both act
     changed = 0
     for k, st in enumerate(steps):
         for i, ns in enumerate(robots):

@@ -184,16 +184,18 @@ class Replayed:
 
 def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list[str] | None = None,
            goals: np.ndarray | None = None, tracks: str = "tracked_obstacles", stop_distance: float | None = None,
-           mover_shield: float | None = None, stall_recovery: float | None = None) -> Replayed:
+           mover_shield: float | None = None, stall_recovery: float | None = None,
+           held_goal_margin: float | None = None) -> Replayed:
     """Run the policy over a recorded bag and write its commands to the new bag ``out``.
 
     ``robots``: the namespaces in slot order (``None``: ``[""]``, the topics ``/scan`` and
     ``/odom`` of one robot). ``tracks``: the topic of each robot's moving-obstacle tracks
     (``obstacle_detector/Obstacles`` in the odometry frame) under its namespace, or one shared
     by the team if absolute (``/...``); read only for a policy trained with ``observation.movers``
-    or with the mover shield on. ``stop_distance``, ``mover_shield``, ``stall_recovery``: the
-    collision monitor's margin, the mover shield's horizon and the stall recovery's turn time
-    (``PolicyRunner``'s; None: the policy's scenario's).
+    or with the mover shield on. ``stop_distance``, ``mover_shield``, ``stall_recovery``,
+    ``held_goal_margin``: the collision monitor's margin, the mover shield's horizon, the stall
+    recovery's turn time and the held-goal keep-out's margin (``PolicyRunner``'s; None: the
+    policy's scenario's).
     A control step runs every ``episode.control_period`` from the first scan of the first robot
     once every robot has a scan, a pose (and tracks); each robot uses its latest scan (and
     tracks) and every robot's latest pose at that time.
@@ -202,7 +204,8 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
 
     robots = [""] if robots is None else list(robots)
     runners = [PolicyRunner(policy, robot=i, stop_distance=stop_distance, mover_shield=mover_shield,
-                            stall_recovery=stall_recovery) for i in range(len(robots))]
+                            stall_recovery=stall_recovery, held_goal_margin=held_goal_margin)
+               for i in range(len(robots))]
     period_ns = round(runners[0].dt * 1e9)
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
     odom_topics = {topic(ns, "odom"): i for i, ns in enumerate(robots)}
@@ -303,11 +306,15 @@ class ReplayConfig:
     stall_recovery: float | None = None
     """The stall recovery's turn time (s): a robot that stayed within 2 cm for 2 s turns in place
     this long; default: the policy's scenario's ``robots.stall_recovery``."""
+    held_goal_margin: float | None = None
+    """The held-goal keep-out's margin (m): the linear command capped so the robot stays this far
+    outside the tolerance of goals others hold; default: the policy's scenario's
+    ``robots.held_goal_margin``."""
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]] [tracks=TOPIC]
-    [stop_distance=M] [mover_shield=S] [stall_recovery=S]``"""
+    [stop_distance=M] [mover_shield=S] [stall_recovery=S] [held_goal_margin=M]``"""
     import sys
 
     from mrta.config import ConfigError, build, cli_args, parse_overrides
@@ -332,13 +339,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"goals must be a list of [x, y] pairs, got {cfg.goals!r}")
         if not cfg.tracks.strip("/"):
             raise ConfigError(f"tracks must name a topic, got {cfg.tracks!r}")
-        for key in ("stop_distance", "mover_shield", "stall_recovery"):
+        for key in ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin"):
             value = getattr(cfg, key)
             if value is not None and not (math.isfinite(value) and value > 0):  # the builder has checked it is a number
                 raise ConfigError(f"{key} must be > 0 and finite, got {value!r}")
         done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
                       stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
-                      stall_recovery=cfg.stall_recovery)
+                      stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin)
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2

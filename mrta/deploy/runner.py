@@ -17,7 +17,8 @@ poses as the simulator does (a driving robot within ``goals.tolerance`` of an un
 claims the nearest one and parks there); a parked robot gets ``(0, 0)``. A scenario with
 ``robots.stop_distance`` passes the linear command through the simulator's collision monitor,
 one with ``robots.mover_shield`` through its mover shield first (reading ``movers``), one with
-``robots.stall_recovery`` through its stall recovery before both.
+``robots.held_goal_margin`` through its held-goal keep-out before the shield, one with
+``robots.stall_recovery`` through its stall recovery before all of them.
 
 Only numpy, onnxruntime and (for ``observation.assignment``) scipy are imported (no torch). The scenario parameters the observation
 needs (beams, ranges, bins, history, speed limits, tolerance, control period) come from the
@@ -245,11 +246,13 @@ class PolicyRunner:
             tracked ``movers``.
         stall_recovery: a stall-recovery turn time (s, > 0) instead of the scenario's
             ``robots.stall_recovery`` (None: the scenario's, off by default).
+        held_goal_margin: a held-goal keep-out margin (m, > 0) instead of the scenario's
+            ``robots.held_goal_margin`` (None: the scenario's, off by default).
     """
 
     def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None,
                  stop_distance: float | None = None, mover_shield: float | None = None,
-                 stall_recovery: float | None = None) -> None:
+                 stall_recovery: float | None = None, held_goal_margin: float | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
@@ -284,6 +287,11 @@ class PolicyRunner:
         turn = r.get("stall_recovery") if stall_recovery is None else stall_recovery
         self.recovery = None if turn is None else StallTurn(float(turn), 0.5 * self.w_max, self.dt)
         """The stall recovery (``robots.stall_recovery``; None: off)."""
+        if held_goal_margin is not None and not (math.isfinite(held_goal_margin) and held_goal_margin > 0):
+            raise ValueError(f"held_goal_margin must be a margin > 0 (m), got {held_goal_margin}")
+        held = r.get("held_goal_margin") if held_goal_margin is None else held_goal_margin
+        self.held_goal_margin = None if held is None else float(held)
+        """The held-goal keep-out's margin (``robots.held_goal_margin``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
@@ -428,6 +436,11 @@ class PolicyRunner:
         v, w = self.twist(*self._policy(self.last_observation))
         if self.recovery is not None:  # the simulator's recovery, before its shield and monitor
             v, w = self.recovery(v, w, self.pose[0], self.lidar)
+        if self.held_goal_margin is not None:  # the simulator's keep-out, before its shield
+            i = self.robot
+            held = (self.owner >= 0) & (self.owner != i) & (self.dist[i] > self.tolerance)
+            v = monitor_speed(v, w, np.where(held, self.dist[i], 0.0), self.bearing[i], self.tolerance,
+                              self.held_goal_margin, self.dt)
         if self.mover_shield is not None:  # the simulator's shield, before its monitor
             v, w = shield_command(v, w, *self.pose, self.tracks, self.lidar, self.scan_angles, self.resample.range_max,
                                   self.radius, self.v_max, self.w_max, self.mover_shield, self.shield_margin, self.dt)

@@ -80,3 +80,16 @@ def monitor_speed(v: torch.Tensor, omega: torch.Tensor, ranges: torch.Tensor, an
     travel = torch.where(in_path, ahead - (rho * rho - side * side).clamp_min(0).sqrt(), torch.inf).amin(-1)
     limit = travel.clamp_min(0) / dt
     return torch.where(v < 0, torch.maximum(v, -limit), torch.minimum(v, limit))
+
+
+def held_goal_speed(v: torch.Tensor, omega: torch.Tensor, dist: torch.Tensor, bearing: torch.Tensor,
+                    owner: torch.Tensor, tolerance: float, margin: float, dt: float) -> torch.Tensor:
+    """The held-goal keep-out: linear commands ``v`` ``[B, R]`` capped, by ``monitor_speed``'s
+    rule, so that no robot's centre comes within ``tolerance + margin`` of a goal that another
+    robot holds (``owner`` ``[B, G]``, -1: free), from the robots' distances ``dist`` and bearings
+    ``bearing`` ``[B, R, G]`` (robot frame) to the goals. A robot already within ``tolerance`` of
+    such a goal is not held back by it, so it can drive out."""
+    R = v.shape[-1]
+    slot = torch.arange(R, device=v.device).view(1, R, 1)
+    held = (owner.unsqueeze(1) >= 0) & (owner.unsqueeze(1) != slot) & (dist > tolerance)
+    return monitor_speed(v, omega, torch.where(held, dist, 0.0), bearing, tolerance, margin, dt)

@@ -24,7 +24,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from mrta.envs.actions import commands, monitor_speed
+from mrta.envs.actions import commands, held_goal_speed, monitor_speed
 from mrta.envs.geometry import circle_sdf
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer, tracked_movers
@@ -210,6 +210,9 @@ class MultiRobotEnv(EnvBase):
         r = self.spec.robots
         if self.recovery is not None:  # first: the shield and the monitor judge its turns too
             v, omega = self.recovery(v, omega, w.robot_pos, w.robot_active & ~w.robot_done, self.observer.lidar)
+        if r.held_goal_margin is not None:  # before the shield: keeping off a held goal never outranks a mover
+            v = held_goal_speed(v, omega, self.observer.dist, self.observer.bearing, w.goal_owner,
+                                self.spec.goals.tolerance, r.held_goal_margin, self.spec.episode.control_period)
         if r.mover_shield is not None:  # before the monitor, which still caps what the shield chose
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, w.robot_active & ~w.robot_done, r.radius,
                               w.moving_discs(), self.observer.lidar, self.scan_angles, self.spec.lidar.range_max,

@@ -167,6 +167,9 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(shield is None or shield > 0, "robots.mover_shield", f"must be null or a horizon > 0 (s), got {shield}")
     need(s.robots.mover_shield_margin >= 0, "robots.mover_shield_margin",
          f"must be >= 0 (m), got {s.robots.mover_shield_margin}")
+    held = s.robots.held_goal_margin
+    need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
+         f"must be null or a margin > 0 (m), got {held}")
     turn = s.robots.stall_recovery
     need(turn is None or (math.isfinite(turn) and turn > 0), "robots.stall_recovery",
          f"must be null or a turn time > 0 (s), got {turn}")

@@ -43,6 +43,13 @@ class Robots:
     gets from a tracker. ``null``: off."""
     mover_shield_margin: float = 0.05
     """Mover shield: the free distance (m) a command must keep from every mover to pass unchanged."""
+    held_goal_margin: float | None = None
+    """Held-goal keep-out (m): each step a driving robot's linear command is capped so that its
+    centre stays this margin outside ``goals.tolerance`` of every goal another robot holds, the
+    collision monitor's rule with those goal centres as its returns
+    (``mrta.envs.actions.held_goal_speed``; turning is never limited). It reads the goals and the
+    team's claims, which a robot has (the observation's claimed flags). A robot already inside
+    such a goal's tolerance drives out unhindered. ``null``: off."""
     stall_recovery: float | None = None
     """Stall recovery (s): a driving robot that stayed within 2 cm of one point for 2 s turns in
     place this long at half ``max_angular_speed``, towards the more open half of its scan, before

@@ -63,6 +63,7 @@ class StageTable:
             "robots.mover_shield": (stage.robots.mover_shield, base.robots.mover_shield),
             "robots.mover_shield_margin": (stage.robots.mover_shield_margin, base.robots.mover_shield_margin),
             "robots.stall_recovery": (stage.robots.stall_recovery, base.robots.stall_recovery),
+            "robots.held_goal_margin": (stage.robots.held_goal_margin, base.robots.held_goal_margin),
             "moving_obstacles.motion": (stage.moving_obstacles.motion, base.moving_obstacles.motion),
             "sim": (stage.sim, base.sim),
         }
