@@ -36,10 +36,10 @@ from mrta.deploy.bags import goals_of, pose_of, scan_of, topic, tracks_of
 
 class PolicyNode(Node):
     def __init__(self, policy: str, robot: int, team: list[str], tracks: str, stop_distance: float | None,
-                 mover_shield: float | None, stall_recovery: float | None) -> None:
+                 mover_shield: float | None, stall_recovery: float | None, held_goal_margin: float | None) -> None:
         super().__init__(f"mrta_policy_{team[robot] or 'robot'}")
         self.runner = PolicyRunner(policy, robot=robot, stop_distance=stop_distance, mover_shield=mover_shield,
-                                   stall_recovery=stall_recovery)
+                                   stall_recovery=stall_recovery, held_goal_margin=held_goal_margin)
         self.robot, self.team = robot, team
         self.scan: LaserScan | None = None
         self.poses = np.full((len(team), 3), np.nan)
@@ -95,12 +95,15 @@ def main() -> None:
                    help="mover shield horizon (s): commands that would come near a tracked mover replaced")
     p.add_argument("--stall-recovery", type=float, default=None,
                    help="stall recovery turn (s): a robot that stayed within 2 cm for 2 s turns in place this long")
+    p.add_argument("--held-goal-margin", type=float, default=None,
+                   help="held-goal keep-out (m): the linear command capped so the robot stays this far outside goals others hold")
     a = p.parse_args()
-    for name in ("stop_distance", "mover_shield", "stall_recovery"):
+    for name in ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin"):
         if getattr(a, name) is not None and not (math.isfinite(getattr(a, name)) and getattr(a, name) > 0):
             p.error(f"--{name.replace('_', '-')} must be > 0 and finite, got {getattr(a, name)}")
     rclpy.init()
-    node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield, a.stall_recovery)
+    node = PolicyNode(a.policy, a.robot, a.team, a.tracks, a.stop_distance, a.mover_shield, a.stall_recovery,
+                      a.held_goal_margin)
     try:
         rclpy.spin(node)
     finally:

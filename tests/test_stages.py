@@ -46,6 +46,7 @@ def test_stage_reward_weights_apply_per_arena():
         ({"robots": {"max_linear_speed": 0.5}}, "robots.max_linear_speed cannot change"),
         ({"robots": {"mover_shield": 1.0}}, "robots.mover_shield cannot change"),
         ({"robots": {"stall_recovery": 1.5}}, "robots.stall_recovery cannot change"),
+        ({"robots": {"held_goal_margin": 0.01}}, "robots.held_goal_margin cannot change"),
         ({"moving_obstacles": {"speed": 3.0}}, "episode.substeps"),
     ],
 )
