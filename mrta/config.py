@@ -7,6 +7,7 @@ typo never silently falls back to a default.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import signal
@@ -203,6 +204,25 @@ def parse_overrides(args: list[str]) -> dict[str, Any]:
         except yaml.YAMLError as e:
             raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
     return out
+
+
+@contextlib.contextmanager
+def held_interrupts() -> typing.Iterator[None]:
+    """Ctrl-C and ``SIGTERM`` held for the block and raised as one ``KeyboardInterrupt`` when it
+    ends (a signal the process ignores stays ignored). For heavy imports: a ``KeyboardInterrupt``
+    raised while torch or another pybind11 extension is importing can cross a C++ frame and
+    abort the process (``terminate called after throwing ... error_already_set``) instead of
+    reaching the command's one-line exit."""
+    held: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: held.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) is not signal.SIG_IGN}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if held:
+        raise KeyboardInterrupt(signal.Signals(held[0]).name)
 
 
 def sigterm_as_interrupt(signum: int, frame: Any) -> None:

@@ -12,7 +12,10 @@ if __name__ == "__main__":
     # Ctrl-C or SIGTERM while torch is still importing ends as it does mid-run: one line, exit 130
     signal.signal(signal.SIGTERM, _interrupted)
     try:
-        from mrta.eval.cli import main
+        from mrta.config import held_interrupts
+
+        with held_interrupts():  # torch imports here
+            from mrta.eval.cli import main
     except KeyboardInterrupt:
         print("eval: interrupted: no report.json written", file=sys.stderr)
         sys.exit(130)

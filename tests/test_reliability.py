@@ -334,3 +334,24 @@ def test_memory_is_flat_over_a_million_training_steps():
     growth = s.slope_mb_per_million * (s.frames[-1] - s.frames[5]) / 1e6
     assert abs(growth) < 100, (s.rss[5], s.rss[-1], growth)
     assert max(s.fds[5:]) - s.fds[5] <= 4  # no descriptor leak (a few for the logger's files)
+
+
+def test_interrupts_are_held_until_the_block_ends():
+    """``held_interrupts``: a signal in the block lets it finish, then raises one
+    ``KeyboardInterrupt``; the handlers before it are back; an ignored signal stays ignored."""
+    from mrta.config import held_interrupts
+
+    before = signal.getsignal(signal.SIGINT)
+    ran_on = False
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        with held_interrupts():
+            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), signal.SIGINT)
+            ran_on = True
+    assert ran_on and signal.getsignal(signal.SIGINT) is before
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with held_interrupts():
+            os.kill(os.getpid(), signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 
-from mrta.config import ConfigError, cli_args, sigterm_as_interrupt
+from mrta.config import ConfigError, cli_args, held_interrupts, sigterm_as_interrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -18,10 +18,11 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, sigterm_as_interrupt)  # until the trainer installs its own handlers
     try:
         try:
-            from mrta.collectors.ray import WorkerDied, init_ray
-            from mrta.train.checkpoint import CheckpointWriteError
-            from mrta.train.config import collector_backend, load_train_config
-            from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
+            with held_interrupts():  # torch imports here
+                from mrta.collectors.ray import WorkerDied, init_ray
+                from mrta.train.checkpoint import CheckpointWriteError
+                from mrta.train.config import collector_backend, load_train_config
+                from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
 
             cfg = load_train_config(args)
             if collector_backend(cfg.collector) == "ray":
