@@ -80,3 +80,20 @@ def test_bad_margin_is_refused():
         load_scenario("full", robots={"held_goal_margin": 0.0})
     with pytest.raises(ScenarioError, match="robots.held_goal_margin"):
         load_scenario("full", robots={"held_goal_margin": math.nan})
+
+
+def test_numpy_keep_out_matches_the_simulator():
+    from mrta.deploy.runner import held_goal_speed as held_one
+
+    g = torch.Generator().manual_seed(0)
+    B, R, G = 64, 4, 4
+    v = torch.rand(B, R, generator=g) * 0.26
+    w = (torch.rand(B, R, generator=g) - 0.5) * 3.64
+    dist = 0.2 + 0.2 * torch.rand(B, R, G, generator=g)
+    bearing = (torch.rand(B, R, G, generator=g) - 0.5) * 2 * math.pi
+    owner = torch.randint(-1, R, (B, G), generator=g)
+    ours = held_goal_speed(v, w, dist, bearing, owner, 0.25, 0.01, 0.1)
+    theirs = [[held_one(float(v[b, r]), float(w[b, r]), dist[b, r].double().numpy(), bearing[b, r].double().numpy(),
+                        owner[b].numpy(), r, 0.25, 0.01, 0.1) for r in range(R)] for b in range(B)]
+    assert np.allclose(ours.numpy(), theirs, atol=1e-5)
+    assert (ours != v).any()  # some commands were capped

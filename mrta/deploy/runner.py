@@ -163,6 +163,16 @@ def monitor_speed(v: float, omega: float, ranges: np.ndarray, angles: np.ndarray
     return max(v, -limit) if v < 0 else min(v, limit)
 
 
+def held_goal_speed(v: float, omega: float, dist: np.ndarray, bearing: np.ndarray, owner: np.ndarray, robot: int,
+                    tolerance: float, margin: float, dt: float) -> float:
+    """One robot's ``mrta.envs.actions.held_goal_speed`` (the simulator's held-goal keep-out):
+    ``v`` capped so that the robot's centre stays ``margin`` outside ``tolerance`` of every goal
+    another robot holds (``owner``, -1: free), from its distances ``dist`` and bearings
+    ``bearing`` to the goals; goals it is already within ``tolerance`` of do not hold it back."""
+    held = (owner >= 0) & (owner != robot) & (dist > tolerance)
+    return monitor_speed(v, omega, np.where(held, dist, 0.0), bearing, tolerance, margin, dt)
+
+
 def shield_command(v: float, w: float, pos: np.ndarray, yaw: float, tracks: np.ndarray, ranges: np.ndarray,
                    angles: np.ndarray, range_max: float, radius: float, v_max: float, w_max: float,
                    horizon: float, margin: float, dt: float) -> tuple[float, float]:
@@ -438,9 +448,8 @@ class PolicyRunner:
             v, w = self.recovery(v, w, self.pose[0], self.lidar)
         if self.held_goal_margin is not None:  # the simulator's keep-out, before its shield
             i = self.robot
-            held = (self.owner >= 0) & (self.owner != i) & (self.dist[i] > self.tolerance)
-            v = monitor_speed(v, w, np.where(held, self.dist[i], 0.0), self.bearing[i], self.tolerance,
-                              self.held_goal_margin, self.dt)
+            v = held_goal_speed(v, w, self.dist[i], self.bearing[i], self.owner, i, self.tolerance,
+                                self.held_goal_margin, self.dt)
         if self.mover_shield is not None:  # the simulator's shield, before its monitor
             v, w = shield_command(v, w, *self.pose, self.tracks, self.lidar, self.scan_angles, self.resample.range_max,
                                   self.radius, self.v_max, self.w_max, self.mover_shield, self.shield_margin, self.dt)
