@@ -113,3 +113,25 @@ def test_numpy_runner_matches_the_simulator():
         changed += mine != (v[i, 0].item(), w[i, 0].item())
         assert theirs == pytest.approx(mine, abs=1e-6) or score(i, *theirs) == pytest.approx(score(i, *mine), abs=1e-4)
     assert changed > n // 4  # most of these robots needed the shield
+
+
+def test_scan_clearance_is_the_smallest_norm_of_the_differences():
+    from mrta.envs.shield import paths, scan_clearance
+
+    g = torch.Generator().manual_seed(1)
+    n = 16
+    pos, yaw = 1.0 + 3.0 * torch.rand(n, 2, generator=g), 6.3 * torch.rand(n, generator=g)
+    p = paths(pos, yaw, 0.52 * (torch.rand(n, 26, generator=g) - 0.5), 3.64 * (torch.rand(n, 26, generator=g) - 0.5),
+              10, 0.1)
+    ranges = 0.3 + 3.3 * torch.rand(n, 90, generator=g)
+    ranges[:, ::3] = 3.5  # no return
+    ranges[0] = 3.5  # a robot that sees nothing
+    angles = beam_angles(90)
+    bearing = yaw.unsqueeze(-1) + angles
+    points = pos.unsqueeze(1) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
+    d = (p.reshape(n, -1, 1, 2) - points.unsqueeze(1)).norm(dim=-1)
+    seen = (ranges < 3.5 - 1e-4).unsqueeze(1)
+    want = torch.where(seen, d, torch.inf).amin(-1).view(n, 26, 10).amin(-1) - 0.2
+    got = scan_clearance(p, pos, yaw, ranges, angles, 3.5, 0.2)
+    assert torch.equal(got, want)
+    assert torch.isinf(got[0]).all() and torch.isfinite(got[1:]).all()

@@ -21,6 +21,9 @@ from torch import Tensor
 from mrta.envs.geometry import masked_min
 from mrta.envs.physics import MovingDiscs
 
+FAR = 1e6
+"""Where a beam without a return is put (m): farther from any path than every return is."""
+
 
 def candidates(v_max: float, w_max: float, device: torch.device | str = "cpu") -> Tensor:
     """``[25, 2]`` (m/s, rad/s) commands the shield chooses from: linear speeds
@@ -59,8 +62,12 @@ def scan_clearance(p: Tensor, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: 
     bearing = yaw.unsqueeze(-1) + angles  # [N, L]
     points = pos.unsqueeze(1) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
     seen = (ranges > 0) & (ranges < range_max - 1e-4)
-    d = (p.reshape(N, K * T, 1, 2) - points.unsqueeze(1)).norm(dim=-1)  # [N, K * T, L]
-    return masked_min(d, seen.unsqueeze(1)).view(N, K, T).amin(-1) - radius
+    points = torch.where(seen.unsqueeze(-1), points, FAR)  # no return: a point no path comes near
+    # Distances computed pair by pair (not through a matrix product): the values of the norm of
+    # each difference, without the [N, K * T, L, 2] differences in memory.
+    d = torch.cdist(p.reshape(N, K * T, 2), points, compute_mode="donot_use_mm_for_euclid_dist")
+    clear = d.amin(-1).view(N, K, T).amin(-1) - radius
+    return torch.where(seen.any(-1, keepdim=True), clear, torch.inf)
 
 
 def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radius: float,
