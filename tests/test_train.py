@@ -277,7 +277,9 @@ def test_two_worker_processes(tmp_path):
 def test_learning_check_single_robot_within_ten_minutes(tmp_path):
     """docs/learning-check.md: the default preset, one robot, one goal, no obstacles; 10 minutes
     of training, then >= 90% success over 200 deterministic episodes from an unseen seed."""
-    from mrta.collectors import EnvFactory
+    from mrta.config import merge
+    from mrta.envs import make_env
+    from mrta.eval.runner import PROTOCOLS
     from mrta.train.evaluate import evaluate, load_policy
 
     cmd = [sys.executable, str(ROOT / "scripts" / "train.py"), "preset=default", "exp_name=learn", f"runs_dir={tmp_path}",
@@ -290,8 +292,8 @@ def test_learning_check_single_robot_within_ten_minutes(tmp_path):
         proc.terminate()  # the 10 minutes are up; last.pt is whatever was written atomically
         proc.wait()
     policy, cfg, _ = load_policy(tmp_path / "learn" / "checkpoints" / "last.pt")
-    factory = EnvFactory(cfg.env.scenario, cfg.env.overrides, 50, "cpu", False)
-    report = evaluate(policy, factory, episodes=200, seed=12345)
+    env = make_env(cfg.env.scenario, num_envs=50, **merge(dict(cfg.env.overrides), PROTOCOLS["independent"]))
+    report = evaluate(policy, env, episodes=200, seed=12345)
     assert report["success_rate"] >= 0.9, report
 
 

@@ -1,6 +1,7 @@
 # Default training preset: many arenas, few large gradient steps in bfloat16 where the CPU has
-# AMX: 20,000 agent-steps/s on a 2-core CPU (benchmarks/RESULTS.md). Every key:
-# mrta/train/config.py. `sample_efficient` is the older, slower-per-frame preset.
+# AMX or AVX512-BF16 (20,000 agent-steps/s on a 2-core CPU with AMX, 10,000 with AVX512-BF16:
+# benchmarks/RESULTS.md). Every key: mrta/train/config.py. `sample_efficient` is the older,
+# slower-per-frame preset.
 exp_name: run                 # runs/<exp_name>/
 runs_dir: runs                # parent of run directories
 resume: none                  # none | auto | path/to/checkpoint.pt
@@ -35,7 +36,7 @@ ray:                          # collector.backend=ray only (docs/distributed.md)
   runtime_env: {}             # Ray runtime_env for the workers, e.g. {pip: [mrta]}; empty: mrta installed there
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
-  precision: auto             # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+  precision: auto             # float32 | bfloat16 | auto (bfloat16 with CUDA or a CPU with AMX or AVX512-BF16)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
   critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
   goals: flat                 # flat | set: one token per goal through a DeepSets encoder (any goal order)

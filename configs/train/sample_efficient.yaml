@@ -27,7 +27,7 @@ collector:
   threads_per_worker: 1       # torch threads per worker process
 model:
   preset: default             # default (small, fast) | paper (1.18 M parameters)
-  precision: float32          # float32 | bfloat16 | auto (bfloat16 on a CPU with AMX or CUDA)
+  precision: float32          # float32 | bfloat16 | auto (bfloat16 with CUDA or a CPU with AMX or AVX512-BF16)
   memory: none                # none | gru | lstm: a recurrent core between trunk and heads (needs observation history 1)
   critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
   goals: flat                 # flat | set: one token per goal through a DeepSets encoder (any goal order)

@@ -542,14 +542,16 @@ Precision = Literal["float32", "bfloat16", "auto"]
 
 
 def bf16_is_fast(device: torch.device | str) -> bool:
-    """Whether bfloat16 matrix products are much faster than float32 here: CUDA with bf16
-    support, or a CPU with AMX tiles (without AMX, CPU bfloat16 is emulated and slower than
-    float32; benchmarks/RESULTS.md has the measurements)."""
+    """Whether bfloat16 matrix products are faster than float32 here: CUDA with bf16 support,
+    or a CPU with AMX tiles or AVX512-BF16 dot products (on other CPUs bfloat16 is emulated and
+    slower than float32; benchmarks/RESULTS.md has the measurements)."""
     device = torch.device(device)
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
-    amx = getattr(torch.cpu, "_is_amx_tile_supported", None)
-    return device.type == "cpu" and amx is not None and bool(amx())
+    if device.type != "cpu":
+        return False
+    checks = (getattr(torch.cpu, name, None) for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"))
+    return any(check is not None and bool(check()) for check in checks)
 
 
 def encoder_of(model: ActorValueOperator) -> Encoder:

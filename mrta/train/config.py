@@ -66,7 +66,7 @@ class ModelCfg:
     """Network size preset (mrta.models.PRESETS)."""
     precision: Literal["float32", "bfloat16", "auto"] = "auto"
     """Compute dtype of the encoder and trunk (weights stay float32); auto: bfloat16 where it is
-    fast (a CPU with AMX, CUDA), else float32."""
+    fast (CUDA, a CPU with AMX or AVX512-BF16), else float32."""
     memory: Literal["none", "gru", "lstm"] = "none"
     """A recurrent core (torchrl GRUModule / LSTMModule, as wide as the trunk) between the trunk
     and the heads, trained on each robot's steps as sequences; needs observation.history: 1."""
