@@ -169,8 +169,8 @@ class TrainConfig:
     init_from: str = "none"
     """none (fresh weights) | a checkpoint path: start the network from its weights (not its
     optimizer, counters or curriculum), a fine-tune. A checkpoint trained without
-    ``observation.movers`` starts a network that has them as the same policy (its trunk's mover
-    columns zero). Ignored when the run resumes (its own checkpoint holds the weights)."""
+    ``observation.movers`` or ``observation.assignment`` starts a network that has them as the same
+    policy (the trunk's mover columns, the goal layer's assigned columns zero). Ignored when the run resumes (its own checkpoint holds the weights)."""
     seed: int = 0
     """Seeds torch, the environments and the collector."""
     device: str = "cpu"
