@@ -5,9 +5,9 @@ import torch
 from conftest import MAX, MID, empty_env, place, step
 
 from mrta.envs import ScenarioError, load_scenario, make_env
+from mrta.envs.matching import assign_goals
 from mrta.envs.rewards import (
     RewardInputs,
-    assign_goals,
     assigned_progress_term,
     distance_term,
     heading_term,

@@ -103,7 +103,7 @@ def open_actor(path: str | Path):
 def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """``[R, G]`` one-hot of the goal each of the ``robots`` (``[R]`` mask) gets in a
     minimum-total-``dist`` matching to distinct ``goals`` (``[G]`` mask); a robot left without one
-    has a zero row. The matching of ``mrta.envs.rewards.assign_goals`` (the ``goal_assigned``
+    has a zero row. The matching of ``mrta.envs.matching.assign_goals`` (the ``goal_assigned``
     observation), solved by ``scipy.optimize.linear_sum_assignment``."""
     from scipy.optimize import linear_sum_assignment
 

@@ -27,9 +27,10 @@ from torchrl.envs import EnvBase
 from mrta.envs.actions import commands, held_goal_speed, monitor_speed
 from mrta.envs.geometry import circle_sdf
 from mrta.envs.lidar import beam_angles
+from mrta.envs.matching import assignment_one_hot
 from mrta.envs.observation import Observer, tracked_movers
 from mrta.envs.recovery import StallRecovery
-from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs, assignment_one_hot
+from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
 from mrta.envs.shield import candidates, shield
 from mrta.envs.sim import World

@@ -9,7 +9,7 @@
   moving obstacles, centre and velocity in the robot's frame, with ``mover_mask`` ``[K]``.
 - ``goal_assigned`` ``[G]`` (``observation.assignment``, not in the paper): one-hot of the goal
   the team's minimum-total-distance matching of its driving robots to the unclaimed goals gives
-  this robot (``mrta.envs.rewards.assignment_one_hot``), all 0 for a robot left without one.
+  this robot (``mrta.envs.matching.assignment_one_hot``), all 0 for a robot left without one.
 
 Frames are newest first; a reset fills the whole history with the first frame (derivatives 0).
 Inactive goals and robots are zero here and flagged by the masks.
