@@ -37,13 +37,21 @@ def _make(scenario: str, num_envs: int, compile_: bool, backend: str = "torch"):
     return env
 
 
+STEAL: dict[str, float | None] = {}
+"""The host's CPU steal over the timed runs of this process's measurement (``mrta.host``)."""
+
+
 def _time(fn, repeats: int) -> float:
+    from mrta.host import StealMeter
+
     fn()  # warm-up (compilation, allocator)
     times = []
+    meter = StealMeter()
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t)
+    STEAL["timed"] = meter.fraction()
     return statistics.median(times)
 
 
@@ -127,6 +135,7 @@ def _result(mode, num_envs, scenario, robots, env_steps, compile_, threads):
         "env_steps_per_s": round(env_steps),
         "agent_steps_per_s": round(env_steps * robots),
         "peak_rss_mb": round(max(peak_mb, child_mb)),
+        "cpu_steal": STEAL.get("timed"),
     }
 
 
@@ -147,8 +156,8 @@ def main() -> None:
             run_one(a.modes[0], a.sizes[0], a.scenario, a.steps, a.repeats, not a.no_compile, a.threads, a.backend)
         ))
         return
-    print("| mode | B | env-steps/s | agent-steps/s | peak RSS (MB) |")
-    print("| --- | ---: | ---: | ---: | ---: |")
+    print("| mode | B | env-steps/s | agent-steps/s | peak RSS (MB) | host CPU steal |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for mode in a.modes:
         for b in a.sizes:
             cmd = [sys.executable, __file__, "--one", "--modes", mode, "--sizes", str(b), "--scenario", a.scenario,
@@ -158,10 +167,12 @@ def main() -> None:
                 cmd.append("--no-compile")
             out = subprocess.run(cmd, capture_output=True, text=True)
             if out.returncode != 0:
-                print(f"| {mode} | {b} | failed: {out.stderr.strip().splitlines()[-1]} | | |", flush=True)
+                print(f"| {mode} | {b} | failed: {out.stderr.strip().splitlines()[-1]} | | | |", flush=True)
                 continue
             r = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"| {mode} | {b} | {r['env_steps_per_s']:,} | {r['agent_steps_per_s']:,} | {r['peak_rss_mb']:,} |", flush=True)
+            steal = "-" if r["cpu_steal"] is None else f"{100 * r['cpu_steal']:.1f}%"
+            print(f"| {mode} | {b} | {r['env_steps_per_s']:,} | {r['agent_steps_per_s']:,} | {r['peak_rss_mb']:,} | {steal} |",
+                  flush=True)
 
 
 if __name__ == "__main__":

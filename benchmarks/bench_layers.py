@@ -40,6 +40,7 @@ def main() -> None:
     import torch
 
     from mrta.envs import make_env
+    from mrta.host import StealMeter, describe
 
     torch.set_num_threads(a.threads)
     envs = {}
@@ -48,6 +49,7 @@ def main() -> None:
         env.set_seed(0)
         envs[name] = [env, env.reset()]
     rates: dict[str, list[float]] = {name: [] for name in CONFIGS}
+    meter = StealMeter()
     for rnd in range(a.repeats + 1):
         for name, slot in envs.items():
             env, td = slot
@@ -66,6 +68,7 @@ def main() -> None:
     print("| --- | ---: | ---: |")
     for name, r in rates.items():
         print(f"| {name} | {statistics.median(r):,.0f} | {statistics.median(r) / base:.2f} |")
+    print(describe(meter.fraction()))
 
 
 if __name__ == "__main__":

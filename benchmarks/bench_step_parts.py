@@ -59,6 +59,7 @@ def main() -> None:
     import torch
 
     from mrta.envs import make_env, rules
+    from mrta.host import StealMeter, describe
 
     torch.set_num_threads(a.threads)
     env = make_env("full", num_envs=a.size, sim={"compile": not a.no_compile})
@@ -79,6 +80,7 @@ def main() -> None:
     env.rollout(a.steps, break_when_any_done=False)  # warm-up: compilation, allocator
     out = env.rollout(a.steps, break_when_any_done=False)
     walls, reused, parts, resets = [], [], [], []
+    meter = StealMeter()
     for _ in range(a.repeats):
         timer.total.clear()
         timer.calls.clear()
@@ -90,6 +92,7 @@ def main() -> None:
         t = time.perf_counter()
         env.rollout(a.steps, break_when_any_done=False, out=out)
         reused.append(time.perf_counter() - t)
+    steal = meter.fraction()
     k = walls.index(statistics.median(walls))
     wall, total = walls[k], parts[k]
     per_step = lambda s: 1e3 * s / a.steps  # noqa: E731
@@ -110,6 +113,7 @@ def main() -> None:
     print(f"| rest (TorchRL bookkeeping, random actions, stacking) | {per_step(rest):.2f} | {rest / wall:.0%} |")
     stack = wall - statistics.median(reused)
     print(f"| . stacking (rollout minus the same into a kept TensorDict) | {per_step(stack):.2f} | {stack / wall:.0%} |")
+    print(describe(steal))
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import statistics
 import tempfile
 import time
 
+from mrta.host import describe
 from mrta.train.config import load_train_config
 from mrta.train.trainer import Trainer, prepare_run_dir
 
@@ -33,13 +34,13 @@ def main() -> None:
                                  "logger.progress_bar=false", f"collector.total_frames={fpb * a.iterations}",
                                  f"checkpoint.every_frames={fpb * a.iterations}", *a.overrides])
         run_dir, _ = prepare_run_dir(cfg)
-        marks: list[tuple[float, int, int, float, float]] = []
+        marks: list[tuple[float, int, int, float, float, float | None]] = []
         trainer = Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: marks.append(
             (time.perf_counter(), int(m["train/agent_steps_in_batch"]), data.numel(),
-             m["time/collection_s"], m["time/update_s"]))])
+             m["time/collection_s"], m["time/update_s"], m.get("time/cpu_steal")))])
         trainer.run()
     steady = list(zip(marks[1:], marks[2:], strict=False))
-    rates = [(n / (t1 - t0), f / (t1 - t0)) for (t0, *_), (t1, n, f, _, _) in steady]
+    rates = [(n / (t1 - t0), f / (t1 - t0)) for (t0, *_), (t1, n, f, *_) in steady]
     agent = statistics.median(r[0] for r in rates)
     env = statistics.median(r[1] for r in rates)
     seconds = statistics.median(t1 - t0 for (t0, *_), (t1, *_) in steady)
@@ -48,6 +49,8 @@ def main() -> None:
     print(f"preset={a.preset} {' '.join(a.overrides)}: {agent:,.0f} agent-steps/s, {env:,.0f} env-steps/s, "
           f"{seconds:.2f} s per iteration (waiting for the batch {collect:.2f} s, update {update:.2f} s) "
           f"(median of {len(rates)} iterations, frames_per_batch={fpb})")
+    steals = [m[5] for m in marks[2:] if m[5] is not None]
+    print(describe(statistics.median(steals) if steals else None) + " (median per iteration)")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ def test_bench_env_reports_every_mode():
     rows = [line.split("|")[1:-1] for line in out.stdout.splitlines()[2:]]
     assert [r[0].strip() for r in rows] == modes, out.stdout
     assert all(float(r[2].replace(",", "")) > 0 for r in rows), out.stdout
+    assert all(r[5].strip() == "-" or r[5].strip().endswith("%") for r in rows), out.stdout  # host CPU steal
 
 
 def test_bench_step_parts_times_the_simulator_parts():
@@ -27,6 +28,8 @@ def test_bench_step_parts_times_the_simulator_parts():
         capture_output=True, text=True, timeout=600,
     )
     assert out.returncode == 0, out.stderr
-    parts = {line.split("|")[1].strip(" ."): line.split("|")[2] for line in out.stdout.splitlines()[3:]}
+    lines = out.stdout.splitlines()
+    parts = {line.split("|")[1].strip(" ."): line.split("|")[2] for line in lines[3:] if line.startswith("|")}
     for part in ("_step", "world.lidar", "backend.integrate", "rewards", "_reset", "spawner.episode"):
         assert float(parts[part]) > 0, out.stdout
+    assert lines[-1].startswith("host CPU steal:"), out.stdout

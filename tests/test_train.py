@@ -13,6 +13,7 @@ import torch
 from conftest import train_then_sigterm
 
 from mrta.config import ConfigError, nest, to_dict
+from mrta.host import cpu_times
 from mrta.models.policy import encoder_of
 from mrta.train.checkpoint import CheckpointManager, atomic_save, load
 from mrta.train.cli import main
@@ -36,7 +37,10 @@ def test_smoke_preset_runs_from_the_command_line(tmp_path):
     assert (run / "checkpoints" / "last.pt").is_file()
     csv = list(run.rglob("*.csv"))
     names = {p.stem for p in csv}
-    assert {"train/loss_objective", "train/success_rate", "train/fps", "train/lr", "train/collision_rate/moving_obstacle"} <= {
+    logged = {"train/loss_objective", "train/success_rate", "train/fps", "train/lr", "train/collision_rate/moving_obstacle"}
+    if cpu_times() is not None:  # Linux
+        logged.add("time/cpu_steal")
+    assert logged <= {
         str(p.relative_to(run / "logs" / "scalars").with_suffix("")) for p in csv
     }, names
     state = load(run / "checkpoints" / "last.pt")

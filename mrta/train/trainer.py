@@ -35,6 +35,7 @@ from mrta.collectors.ray import WorkerDied
 from mrta.config import ConfigError, first_line, merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
 from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
+from mrta.host import StealMeter
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE
 from mrta.models.policy import (
@@ -512,6 +513,7 @@ class Trainer:
         self.stop_requested = None
         saved_handlers = self._stop_on_signals()
         t_last = t_wait = time.perf_counter()
+        steal_meter = StealMeter()
         try:
             for data in batches(self.collector, self.backend):
                 data = data.reshape(-1, data.shape[-1]) if data.ndim > 2 else data
@@ -531,6 +533,9 @@ class Trainer:
                 metrics["train/frames"] = self.counters.frames
                 metrics["time/collection_s"] = t_data - t_wait  # waiting for the batch
                 metrics["time/update_s"] = now - t_data  # GAE, PPO epochs, weights pushed
+                steal = steal_meter.fraction()
+                if steal is not None:  # the hypervisor's share of this batch's CPU time (mrta.host)
+                    metrics["time/cpu_steal"] = steal
                 t_last = now
                 if self.scheduler is not None:
                     outcomes = self.advance_curriculum(data, outcomes, metrics)
