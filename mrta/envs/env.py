@@ -24,15 +24,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from mrta.envs.actions import commands, held_goal_speed, monitor_speed
+from mrta.envs.actions import commands
 from mrta.envs.geometry import circle_sdf
-from mrta.envs.lidar import beam_angles
+from mrta.envs.layers import SafetyLayers
 from mrta.envs.matching import assignment_one_hot
 from mrta.envs.observation import Observer, tracked_movers
-from mrta.envs.recovery import StallRecovery
 from mrta.envs.rewards import EVENT_TERMS, RewardFunction, RewardInputs
 from mrta.envs.scenario import ScenarioSpec, load_scenario
-from mrta.envs.shield import candidates, shield
 from mrta.envs.sim import World
 from mrta.envs.specs import env_specs
 from mrta.envs.stage_table import StageTable
@@ -67,14 +65,8 @@ class MultiRobotEnv(EnvBase):
         """The stage each arena's next reset draws (``set_stage``)."""
         self.observer = Observer(spec, num_envs, self.device)
         self.rewards = RewardFunction(spec.reward, num_envs, self.device)
-        self._shield_grid = candidates(spec.robots.max_linear_speed, spec.robots.max_angular_speed, self.device)
-        r = spec.robots
-        self.recovery = None if r.stall_recovery is None else StallRecovery(
-            num_envs, r.slots, seconds=r.stall_recovery, turn_rate=0.5 * r.max_angular_speed,
-            dt=spec.episode.control_period, device=self.device)
-        """The stall recovery of ``robots.stall_recovery`` (None: off)."""
-        self.scan_angles = beam_angles(spec.lidar.beams, device=self.device).view(spec.lidar_bins, -1).mean(-1)
-        """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
+        self.layers = SafetyLayers(spec, num_envs, self.device)
+        """The safety layers under the policy (``robots.*``; each off unless set)."""
         self.R, self.G = spec.robots.slots, spec.goals.slots
         specs = env_specs(spec, num_envs, self._term_names, self.device)
         self.observation_spec, self.action_spec = specs.observation, specs.action
@@ -160,8 +152,7 @@ class MultiRobotEnv(EnvBase):
         valid = w.robot_active[idx].unsqueeze(-1) & w.goal_active[idx].unsqueeze(1)
         lidar = self._sense(w.lidar(idx), w.robot_active[idx])
         self.observer.reset(idx, dist, bearing, lidar, valid)
-        if self.recovery is not None:
-            self.recovery.reset(idx, w.robot_pos[idx])
+        self.layers.reset(idx, w.robot_pos[idx])
 
     def refresh(self) -> TensorDictBase:
         """Restart every arena's observation history (and initial distances) from the world's
@@ -208,20 +199,7 @@ class MultiRobotEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
         v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
-        r = self.spec.robots
-        if self.recovery is not None:  # first: the shield and the monitor judge its turns too
-            v, omega = self.recovery(v, omega, w.robot_pos, w.robot_active & ~w.robot_done, self.observer.lidar)
-        if r.held_goal_margin is not None:  # before the shield: keeping off a held goal never outranks a mover
-            v = held_goal_speed(v, omega, self.observer.dist, self.observer.bearing, w.goal_owner,
-                                self.spec.goals.tolerance, r.held_goal_margin, self.spec.episode.control_period)
-        if r.mover_shield is not None:  # before the monitor, which still caps what the shield chose
-            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, w.robot_active & ~w.robot_done, r.radius,
-                              w.moving_discs(), self.observer.lidar, self.scan_angles, self.spec.lidar.range_max,
-                              self._shield_grid, horizon=r.mover_shield,
-                              margin=r.mover_shield_margin, dt=self.spec.episode.control_period)
-        if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
-            v = monitor_speed(v, omega, self.observer.lidar, self.scan_angles, r.radius, r.stop_distance,
-                              self.spec.episode.control_period)
+        v, omega = self.layers(v, omega, w, self.observer)
         ev = w.step(v, omega)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
