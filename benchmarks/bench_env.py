@@ -10,7 +10,8 @@ Modes, each at several batch sizes B:
 
 Each (mode, B, scenario) runs in a fresh subprocess so its peak RSS is its own; the number
 reported is the median of ``--repeats`` timed runs after a warm-up (which also pays for
-torch.compile). Usage:
+torch.compile); the last column is the host's CPU steal over those runs (``mrta.host``: above
+5%, a busy host's figure). Usage:
 
     python benchmarks/bench_env.py                      # the table in benchmarks/RESULTS.md
     python benchmarks/bench_env.py --modes rollout --sizes 256 --scenario paper

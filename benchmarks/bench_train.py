@@ -3,7 +3,8 @@
 Runs the real Trainer for ``--iterations`` iterations of a preset and reports the median over
 iterations after the first two (which pay for torch.compile), with the iteration split into
 waiting for the batch (collection, or its transfer from workers) and the update. Agent-steps are acting robots
-per environment step, i.e. what the loss trains on.
+per environment step, i.e. what the loss trains on. The last line is the host's CPU steal over
+the iterations (``mrta.host``: above 5%, a busy host's figure).
 
     python benchmarks/bench_train.py --preset default --iterations 12 [key=value ...]
 """
