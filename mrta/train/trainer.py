@@ -132,7 +132,13 @@ def padded_length(n: int) -> int:
 
 
 class Trainer:
-    """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains."""
+    """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains.
+
+    Construction seeds Python's, NumPy's and torch's global generators with ``cfg.seed`` (the
+    network's initial weights and the collector's action samples come from torch's), and a
+    resumed run restores them from its checkpoint: a run is reproducible from its config, and
+    other code in the process shares those generators.
+    """
 
     BEST_WINDOW = 100
     """``best.pt`` is judged on the success rate of this many most recent episodes."""
