@@ -128,8 +128,9 @@ def test_eval_cli_writes_report_plots_and_gif(tmp_path, capsys):
     report = json.loads((out / "report.json").read_text())
     for key in ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "makespan_mean",
                 "makespan_std", "allocation_optimality", "duplicate_goal_events", "path_efficiency",
-                "inference_ms_per_action", "per_robot"]:
+                "inference_ms_per_action", "host_cpu_steal", "per_robot"]:
         assert key in report, key
+    assert report["host_cpu_steal"] is None or 0.0 <= report["host_cpu_steal"] <= 1.0
     for key in ["control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
                 "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
                 "goal_time_mean", "goal_time_std"]:

@@ -24,6 +24,7 @@ from typing import Any, Literal
 from mrta.config import ConfigError, build, cli_args, merge, nest, sigterm_as_interrupt, to_dict
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
+from mrta.host import StealMeter
 from mrta.train.config import parse_overrides
 
 
@@ -190,7 +191,7 @@ def _fmt(v: Any) -> str:
 SUMMARY_KEYS = ["episodes", "success_rate", "success_rate_ci95", "collision_rate", "timeout_rate",
                 "timeout_stalled_rate", "timeout_driving_rate", "goal_rate", "makespan_mean", "makespan_std", "makespan_ci95",
                 "allocation_optimality", "duplicate_goal_events", "path_efficiency", "linear_velocity_mean",
-                "reverse_fraction", "mean_episode_seconds", "inference_ms_per_action"]
+                "reverse_fraction", "mean_episode_seconds", "inference_ms_per_action", "host_cpu_steal"]
 GAP_KEYS = ["success_rate", "success_rate_ci95", "collision_rate", "timeout_rate", "goal_rate", "makespan_mean"]
 ROBOT_KEYS = ["robot", "control_hz", "linear_velocity_mean", "linear_velocity_std", "angular_velocity_mean",
               "angular_velocity_std", "collisions", "collision_time_mean", "collision_time_std", "goals_reached",
@@ -236,6 +237,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     if (out / "report.json").exists():
         raise FileExistsError(f"{out / 'report.json'} exists: choose another out=")
     env, policy = build_run(cfg)
+    steal = StealMeter()
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
                           record_episodes=cfg.gif_episodes, progress=cfg.progress_bar)
     report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
@@ -243,6 +245,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         report["navground_params"] = to_dict(navground_params(cfg))
     report["inference_ms_per_action"] = result.inference_ms_per_action
     report["wall_seconds"] = result.wall_seconds
+    report["host_cpu_steal"] = steal.fraction()  # over the run: above 5%, its timings are a busy host's (mrta.host)
     if cfg.sim_to_sim:
         other = "pymunk" if cfg.backend == "torch" else "torch"
         env_other, policy_other = build_run(cfg, other)
