@@ -38,11 +38,9 @@ def _make(scenario: str, num_envs: int, compile_: bool, backend: str = "torch"):
     return env
 
 
-STEAL: dict[str, float | None] = {}
-"""The host's CPU steal over the timed runs of this process's measurement (``mrta.host``)."""
-
-
-def _time(fn, repeats: int) -> float:
+def _time(fn, repeats: int) -> tuple[float, float | None]:
+    """The median seconds of ``repeats`` timed calls after a warm-up, and the host's CPU steal
+    over them (``mrta.host``)."""
     from mrta.host import StealMeter
 
     fn()  # warm-up (compilation, allocator)
@@ -52,8 +50,7 @@ def _time(fn, repeats: int) -> float:
         t = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t)
-    STEAL["timed"] = meter.fraction()
-    return statistics.median(times)
+    return statistics.median(times), meter.fraction()
 
 
 def run_one(
@@ -113,18 +110,18 @@ def run_one(
         def fn():
             next(it)
 
-        dt = _time(fn, repeats)
+        dt, steal = _time(fn, repeats)
         collector.shutdown()
         steps_total = 2 * steps
-        return _result(mode, num_envs, scenario, robots, steps_total * num_envs / dt, compile_, threads)
+        return _result(mode, num_envs, scenario, robots, steps_total * num_envs / dt, compile_, threads, steal)
     else:
         raise ValueError(f"unknown mode {mode!r}")
 
-    dt = _time(fn, repeats)
-    return _result(mode, num_envs, scenario, robots, steps * num_envs / dt, compile_, threads)
+    dt, steal = _time(fn, repeats)
+    return _result(mode, num_envs, scenario, robots, steps * num_envs / dt, compile_, threads, steal)
 
 
-def _result(mode, num_envs, scenario, robots, env_steps, compile_, threads):
+def _result(mode, num_envs, scenario, robots, env_steps, compile_, threads, steal):
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     return {
@@ -136,7 +133,7 @@ def _result(mode, num_envs, scenario, robots, env_steps, compile_, threads):
         "env_steps_per_s": round(env_steps),
         "agent_steps_per_s": round(env_steps * robots),
         "peak_rss_mb": round(max(peak_mb, child_mb)),
-        "cpu_steal": STEAL.get("timed"),
+        "cpu_steal": steal,
     }
 
 

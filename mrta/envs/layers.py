@@ -35,6 +35,8 @@ class SafetyLayers:
         """The mover shield's candidate commands."""
         self.scan_angles = beam_angles(spec.lidar.beams, device=device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
+        self.any = any(x is not None for x in (r.stall_recovery, r.held_goal_margin, r.mover_shield, r.stop_distance))
+        """Whether any layer is on (off: ``__call__`` returns the commands as they are)."""
 
     def reset(self, idx: Tensor, robot_pos: Tensor) -> None:
         """Arenas ``idx`` restart (their robots at ``robot_pos``)."""
@@ -45,6 +47,8 @@ class SafetyLayers:
         """The ``[B, R]`` linear and angular commands the robots execute instead of ``v``, ``omega``,
         from the world's state and the observation the policy just read (its scan, goal distances
         and bearings)."""
+        if not self.any:
+            return v, omega
         r, dt = self.spec.robots, self.spec.episode.control_period
         driving = w.robot_active & ~w.robot_done
         if self.recovery is not None:
