@@ -10,7 +10,9 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
 
-# torch first: pip then takes the CPU wheel on disk instead of downloading a CUDA build.
+# torch first, so nothing that depends on it pulls another build. pip takes the CPU build where one
+# is on its find-links path (this project's machines); elsewhere add
+# `--index-url https://download.pytorch.org/whl/cpu` to that line for the CPU wheel.
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install torch==2.13.0
 	$(PY) -m pip install -e '.[dev]'
