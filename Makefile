@@ -41,26 +41,27 @@ train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
 # The shipped policy from scratch in one command (pretrained/README.md): `curriculum`, then
-# `finetune` from its best.pt, then `assignment` from that; about three hours on two cores.
+# `finetune` from its best.pt, then `assignment` from that; 25.0 M frames in all, about 1 h 40 min
+# on two cores (the model card's machine).
 reproduce: $(STAMP)
 	$(MAKE) curriculum
 	$(MAKE) finetune
 	$(MAKE) assignment
 
-# Step 1: the curriculum for two hours of wall clock (SIGTERM then writes last.pt), validation every
-# 6 M frames on the validation seed choosing best.pt.
+# Step 1: the curriculum for 21.0 M frames (about 75 minutes), validation every 6 M frames and at
+# the end on the validation seed choosing best.pt.
 curriculum: $(STAMP)
-	timeout -s TERM 7200 $(PY) scripts/train.py preset=default exp_name=curriculum curriculum=default \
-		collector.total_frames=300000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
-		checkpoint.keep_last=40 eval.every_frames=6000000; test $$? -eq 0 -o $$? -eq 124
+	$(PY) scripts/train.py preset=default exp_name=curriculum curriculum=default \
+		collector.total_frames=21000000 logger.progress_bar=false checkpoint.every_frames=2000000 \
+		checkpoint.keep_last=40 eval.every_frames=6000000
 
 # Step 2: step 1's best.pt fine-tuned on the full task with new goals every episode at a low
-# constant lr for 3.01 M frames (184 batches, about half an hour), validated every 1.5 M frames.
+# constant lr for 2.02 M frames (123 batches, about 11 minutes), validated every 1 M frames.
 finetune: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/curriculum/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode ppo.lr=0.00015 ppo.lr_decay=1.0 \
-		collector.total_frames=3014656 logger.progress_bar=false checkpoint.every_frames=1000000 \
-		checkpoint.keep_last=40 eval.every_frames=1500000
+		collector.total_frames=2015232 logger.progress_bar=false checkpoint.every_frames=1000000 \
+		checkpoint.keep_last=40 eval.every_frames=1000000
 
 # Step 3: step 2's best.pt fine-tuned the same way with the team's matching in the observation
 # (observation.assignment; its new weights start at zero) and progress towards the matched goal
@@ -69,7 +70,7 @@ assignment: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=assignment init_from=runs/finetune/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode env.overrides.observation.assignment=true \
 		'env.overrides.reward.terms={assigned_progress: {weight: 3.0}, obstacle: {weight: 0.2, clip_max: 0.0}, time: {weight: 0.1}}' \
-		ppo.lr=0.00015 ppo.lr_decay=1.0 collector.total_frames=3014656 logger.progress_bar=false \
+		ppo.lr=0.00015 ppo.lr_decay=1.0 collector.total_frames=2015232 logger.progress_bar=false \
 		checkpoint.every_frames=1000000 checkpoint.keep_last=40 eval.every_frames=1000000
 
 clean:
