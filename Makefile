@@ -41,7 +41,7 @@ train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
 # The shipped policy from scratch in one command (pretrained/README.md): `curriculum`, then
-# `finetune` from its best.pt, then `assignment` from that; 25.0 M frames in all, about 1 h 40 min
+# `finetune` from its best.pt, then `assignment` from that; 25.0 M frames in all, about 1 h 41 min
 # on two cores (the model card's machine).
 reproduce: $(STAMP)
 	$(MAKE) curriculum
