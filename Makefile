@@ -40,7 +40,7 @@ bench: $(STAMP)
 train: $(STAMP)
 	$(PY) scripts/train.py $(ARGS)
 
-# The shipped policy from scratch in one command (pretrained/README.md): `curriculum`, then
+# The shipped policy's recipe from scratch in one command (pretrained/README.md): `curriculum`, then
 # `finetune` from its best.pt, then `assignment` from that, whose last.pt is the policy; 25.0 M
 # frames in all, 1 h 01 min uninterrupted on two cores (the model card's machine).
 reproduce: $(STAMP)
@@ -48,7 +48,7 @@ reproduce: $(STAMP)
 	$(MAKE) finetune
 	$(MAKE) assignment
 
-# Step 1: the curriculum for 21.0 M frames (about 50 minutes), validation every 6 M frames and at
+# Step 1: the curriculum for 21.0 M frames (50-75 minutes), validation every 6 M frames and at
 # the end on the validation seed choosing best.pt.
 curriculum: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=curriculum curriculum=default \
@@ -56,7 +56,7 @@ curriculum: $(STAMP)
 		checkpoint.keep_last=40 eval.every_frames=6000000
 
 # Step 2: step 1's best.pt fine-tuned on the full task with new goals every episode at a low
-# constant lr for 2.02 M frames (123 batches, about 6 minutes), validated every 1 M frames.
+# constant lr for 2.02 M frames (123 batches, 6-11 minutes), validated every 1 M frames.
 finetune: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=finetune init_from=runs/curriculum/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode ppo.lr=0.00015 ppo.lr_decay=1.0 \
@@ -65,8 +65,9 @@ finetune: $(STAMP)
 
 # Step 3: step 2's best.pt fine-tuned the same way with the team's matching in the observation
 # (observation.assignment; its new weights start at zero) and progress towards the matched goal
-# paid at 30 per metre (assigned_progress weight 3); the policy is this run's last.pt (its best.pt,
-# chosen on success alone, can be its first batch, before the matching is learned: model card).
+# paid at 30 per metre (assigned_progress weight 3), 6-16 minutes; the policy is this run's
+# last.pt (its best.pt, chosen on success alone, can be its first batch, before the matching is
+# learned: model card).
 assignment: $(STAMP)
 	$(PY) scripts/train.py preset=default exp_name=assignment init_from=runs/finetune/checkpoints/best.pt \
 		env.overrides.goals.resample=every_episode env.overrides.observation.assignment=true \
