@@ -47,10 +47,7 @@ def test_model_card_lines_are_the_makefile_steps():
         assert without(args, "exp_name", "init_from") == without(make[step], "exp_name", "init_from"), step
 
 
-def test_makefile_steps_chain():
-    make = makefile_steps()
-    for before, step in zip(STEPS, STEPS[1:], strict=False):
-        assert value(make[step], "init_from") == f"runs/{value(make[before], 'exp_name')}/checkpoints/best.pt"
-    card = card_steps()
-    for before, args in zip(card, card[1:], strict=False):
-        assert value(args, "init_from") == f"runs/{value(before, 'exp_name')}/checkpoints/best.pt"
+def test_steps_chain():
+    for steps in (list(makefile_steps().values()), card_steps()):
+        for before, args in zip(steps, steps[1:], strict=False):
+            assert value(args, "init_from") == f"runs/{value(before, 'exp_name')}/checkpoints/best.pt"
