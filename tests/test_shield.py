@@ -9,7 +9,7 @@ from conftest import MID, empty_env, place, step
 from mrta.envs.lidar import beam_angles
 from mrta.envs.physics import MovingDiscs
 from mrta.envs.scenario import ScenarioError, load_scenario
-from mrta.envs.shield import candidates, shield
+from mrta.envs.shield import DelayedMovers, candidates, shield
 
 GRID = candidates(0.26, 1.82)
 
@@ -73,12 +73,39 @@ def test_a_standing_robot_steps_out_of_a_movers_way(backend):
     assert hits == [True, False]
 
 
+def test_delayed_movers_are_those_of_steps_calls_earlier_within_the_episode():
+    def movers(t):  # [2 arenas, 1 mover] at x = t, moving at t / 10
+        x = torch.full((2, 1, 2), float(t))
+        return MovingDiscs(x, x / 10, torch.full((2, 1), 0.2), torch.ones(2, 1, dtype=torch.bool), torch.zeros(2, 1, 2))
+
+    delayed = DelayedMovers(2, 2, "cpu")
+    seen = []
+    for t in range(6):
+        if t == 4:
+            delayed.reset(torch.tensor([1]))  # arena 1 starts a new episode at t = 4
+        out = delayed(movers(t))
+        assert torch.equal(out.vel, out.pos / 10) and torch.equal(out.r, movers(t).r)
+        seen.append(out.pos[:, 0, 0].tolist())
+    assert seen == [[0, 0], [0, 0], [0, 0], [1, 1], [2, 4], [3, 4]]
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3])
+def test_the_shield_on_delayed_tracks_still_steps_out_of_a_movers_way(delay):
+    env = empty_env(robots={"mover_shield": 1.0, "mover_shield_delay": delay})
+    assert (env.layers.delayed is None) == (delay == 0.0)
+    place(env, robots=[(1.0, 2.5, math.pi / 2)], goals=[(4.0, 4.5)], moving=(2.5, 2.5, 0.2, -0.2, 0.0))
+    assert not any(step(env, MID, MID)["agents", "collision"].any() for _ in range(60))
+
+
 def test_off_by_default_and_bad_values_are_named():
     assert load_scenario("full").robots.mover_shield is None
     with pytest.raises(ScenarioError, match="robots.mover_shield"):
         load_scenario("full", robots={"mover_shield": 0.0})
     with pytest.raises(ScenarioError, match="robots.mover_shield_margin"):
         load_scenario("full", robots={"mover_shield_margin": -0.1})
+    assert load_scenario("full").robots.mover_shield_delay == 0.0
+    with pytest.raises(ScenarioError, match="robots.mover_shield_delay"):
+        load_scenario("full", robots={"mover_shield_delay": -0.1})
 
 
 def test_numpy_runner_matches_the_simulator():

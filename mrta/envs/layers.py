@@ -17,7 +17,7 @@ from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
 from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
-from mrta.envs.shield import candidates, shield
+from mrta.envs.shield import DelayedMovers, candidates, shield
 from mrta.envs.sim import World
 
 
@@ -33,6 +33,9 @@ class SafetyLayers:
         """The stall recovery of ``robots.stall_recovery`` (None: off); it keeps per-robot state."""
         self.shield_grid = candidates(r.max_linear_speed, r.max_angular_speed, device)
         """The mover shield's candidate commands."""
+        delay = round(r.mover_shield_delay / spec.episode.control_period)
+        self.delayed = DelayedMovers(delay, num_envs, device) if r.mover_shield is not None and delay > 0 else None
+        """The movers the shield reads, ``robots.mover_shield_delay`` old (None: the current ones)."""
         self.scan_angles = beam_angles(spec.lidar.beams, device=device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
         self.any = any(x is not None for x in (r.stall_recovery, r.held_goal_margin, r.mover_shield, r.stop_distance))
@@ -42,6 +45,8 @@ class SafetyLayers:
         """Arenas ``idx`` restart (their robots at ``robot_pos``)."""
         if self.recovery is not None:
             self.recovery.reset(idx, robot_pos)
+        if self.delayed is not None:
+            self.delayed.reset(idx)
 
     def __call__(self, v: Tensor, omega: Tensor, w: World, observer: Observer) -> tuple[Tensor, Tensor]:
         """The ``[B, R]`` linear and angular commands the robots execute instead of ``v``, ``omega``,
@@ -57,7 +62,8 @@ class SafetyLayers:
             v = held_goal_speed(v, omega, observer.dist, observer.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
         if r.mover_shield is not None:
-            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, w.moving_discs(),
+            movers = w.moving_discs() if self.delayed is None else self.delayed(w.moving_discs())
+            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, movers,
                               observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
                               horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it

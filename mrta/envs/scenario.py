@@ -167,6 +167,8 @@ def _check_ranges(s: ScenarioSpec) -> None:
     need(shield is None or shield > 0, "robots.mover_shield", f"must be null or a horizon > 0 (s), got {shield}")
     need(s.robots.mover_shield_margin >= 0, "robots.mover_shield_margin",
          f"must be >= 0 (m), got {s.robots.mover_shield_margin}")
+    delay = s.robots.mover_shield_delay
+    need(math.isfinite(delay) and delay >= 0, "robots.mover_shield_delay", f"must be >= 0 (s), got {delay}")
     held = s.robots.held_goal_margin
     need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
          f"must be null or a margin > 0 (m), got {held}")

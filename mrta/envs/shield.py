@@ -10,7 +10,8 @@ scan (held still: static obstacles, walls, other robots).
 
 Its inputs are what a robot has: its pose, its scan, and the moving obstacles' positions and
 velocities, which on a robot come from a tracker (the ``observation.movers`` tracks); the
-simulator gives it the true ones.
+simulator gives it the true ones, or those of a few steps earlier (``DelayedMovers``: a
+tracker's latency).
 """
 
 from __future__ import annotations
@@ -68,6 +69,40 @@ def scan_clearance(p: Tensor, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: 
     d = torch.cdist(p.reshape(N, K * T, 2), points, compute_mode="donot_use_mm_for_euclid_dist")
     clear = d.amin(-1).view(N, K, T).amin(-1) - radius
     return torch.where(seen.any(-1, keepdim=True), clear, torch.inf)
+
+
+class DelayedMovers:
+    """The moving obstacles as a tracker with a fixed latency reports them to the shield: each
+    call stores the current positions and velocities of ``[B, M]`` movers and returns those of
+    ``steps`` calls earlier, or of the first call since the arena's last ``reset`` where fewer
+    have passed (a new episode has no older tracks)."""
+
+    def __init__(self, steps: int, num_envs: int, device: torch.device | str) -> None:
+        if steps < 1:
+            raise ValueError(f"steps must be >= 1, got {steps}")
+        self.steps = steps
+        self.age = torch.zeros(num_envs, dtype=torch.long, device=device)
+        """Calls since each arena's reset, at most ``steps``."""
+        self.head = 0
+        self.pos: Tensor | None = None
+        """``[steps + 1, B, M, 2]`` the last calls' positions, a ring ending at ``head``."""
+        self.vel: Tensor | None = None
+
+    def reset(self, idx: Tensor) -> None:
+        """Arenas ``idx`` begin a new episode: their next call returns its own movers."""
+        self.age[idx] = 0
+
+    def __call__(self, movers: MovingDiscs) -> MovingDiscs:
+        if self.pos is None:
+            self.pos = movers.pos.new_zeros((self.steps + 1, *movers.pos.shape))
+            self.vel = torch.zeros_like(self.pos)
+        self.head = (self.head + 1) % (self.steps + 1)
+        self.pos[self.head] = movers.pos
+        self.vel[self.head] = movers.vel
+        slot = (self.head - self.age) % (self.steps + 1)
+        arena = torch.arange(slot.shape[0], device=slot.device)
+        self.age = (self.age + 1).clamp(max=self.steps)
+        return movers._replace(pos=self.pos[slot, arena], vel=self.vel[slot, arena])
 
 
 def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radius: float,
