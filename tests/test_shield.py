@@ -9,7 +9,7 @@ from conftest import MID, empty_env, place, step
 from mrta.envs.lidar import beam_angles
 from mrta.envs.physics import MovingDiscs
 from mrta.envs.scenario import ScenarioError, load_scenario
-from mrta.envs.shield import DelayedMovers, candidates, shield
+from mrta.envs.shield import DelayedMovers, candidates, predicted, shield
 
 GRID = candidates(0.26, 1.82)
 
@@ -83,10 +83,13 @@ def test_delayed_movers_are_those_of_steps_calls_earlier_within_the_episode():
     for t in range(6):
         if t == 4:
             delayed.reset(torch.tensor([1]))  # arena 1 starts a new episode at t = 4
-        out = delayed(movers(t))
+        out, age = delayed(movers(t))
         assert torch.equal(out.vel, out.pos / 10) and torch.equal(out.r, movers(t).r)
-        seen.append(out.pos[:, 0, 0].tolist())
-    assert seen == [[0, 0], [0, 0], [0, 0], [1, 1], [2, 4], [3, 4]]
+        seen.append((out.pos[:, 0, 0].tolist(), age.tolist()))
+    assert seen == [([0, 0], [0, 0]), ([0, 0], [1, 1]), ([0, 0], [2, 2]), ([1, 1], [2, 2]), ([2, 4], [2, 0]),
+                    ([3, 4], [2, 1])]
+    now = predicted(movers(3), torch.tensor([2.0, 0.0]))  # reported 2 s ago at 0.3 m/s / here and now
+    assert now.pos[:, 0, 0].tolist() == pytest.approx([3.6, 3.0]) and torch.equal(now.vel, movers(3).vel)
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.3])

@@ -17,7 +17,7 @@ from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
 from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
-from mrta.envs.shield import DelayedMovers, candidates, shield
+from mrta.envs.shield import DelayedMovers, candidates, predicted, shield
 from mrta.envs.sim import World
 
 
@@ -62,7 +62,10 @@ class SafetyLayers:
             v = held_goal_speed(v, omega, observer.dist, observer.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
         if r.mover_shield is not None:
-            movers = w.moving_discs() if self.delayed is None else self.delayed(w.moving_discs())
+            movers = w.moving_discs()
+            if self.delayed is not None:
+                movers, age = self.delayed(movers)
+                movers = predicted(movers, age * dt)
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, movers,
                               observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
                               horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)

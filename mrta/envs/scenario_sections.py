@@ -46,8 +46,9 @@ class Robots:
     mover_shield_delay: float = 0.0
     """Mover shield: how old (s) the moving obstacles' positions and velocities it reads are, as
     from a tracker with this latency: those of ``round(delay / control_period)`` control periods
-    earlier (since the episode began at most), extrapolated from where they were then, not from
-    now. ``0``: the current ones. Simulation only: on a robot the tracker's own latency applies."""
+    earlier (since the episode began at most), which the shield brings forward to now at their
+    velocities then, as with stamped tracks; a turn or bounce within the delay is missed. ``0``:
+    the current ones. Simulation only: on a robot the tracker's own latency applies."""
     held_goal_margin: float | None = None
     """Held-goal keep-out (m): each step a driving robot's linear command is capped so that its
     centre stays this margin outside ``goals.tolerance`` of every goal another robot holds, the

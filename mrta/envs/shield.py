@@ -10,8 +10,8 @@ scan (held still: static obstacles, walls, other robots).
 
 Its inputs are what a robot has: its pose, its scan, and the moving obstacles' positions and
 velocities, which on a robot come from a tracker (the ``observation.movers`` tracks); the
-simulator gives it the true ones, or those of a few steps earlier (``DelayedMovers``: a
-tracker's latency).
+simulator gives it the true ones, or those of a few steps earlier brought forward by their age
+(``DelayedMovers`` and ``predicted``: a tracker's latency).
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class DelayedMovers:
     """The moving obstacles as a tracker with a fixed latency reports them to the shield: each
     call stores the current positions and velocities of ``[B, M]`` movers and returns those of
     ``steps`` calls earlier, or of the first call since the arena's last ``reset`` where fewer
-    have passed (a new episode has no older tracks)."""
+    have passed (a new episode has no older tracks), with each arena's age of them in calls."""
 
     def __init__(self, steps: int, num_envs: int, device: torch.device | str) -> None:
         if steps < 1:
@@ -92,17 +92,24 @@ class DelayedMovers:
         """Arenas ``idx`` begin a new episode: their next call returns its own movers."""
         self.age[idx] = 0
 
-    def __call__(self, movers: MovingDiscs) -> MovingDiscs:
+    def __call__(self, movers: MovingDiscs) -> tuple[MovingDiscs, Tensor]:
         if self.pos is None:
             self.pos = movers.pos.new_zeros((self.steps + 1, *movers.pos.shape))
             self.vel = torch.zeros_like(self.pos)
         self.head = (self.head + 1) % (self.steps + 1)
         self.pos[self.head] = movers.pos
         self.vel[self.head] = movers.vel
-        slot = (self.head - self.age) % (self.steps + 1)
+        age = self.age
+        slot = (self.head - age) % (self.steps + 1)
         arena = torch.arange(slot.shape[0], device=slot.device)
-        self.age = (self.age + 1).clamp(max=self.steps)
-        return movers._replace(pos=self.pos[slot, arena], vel=self.vel[slot, arena])
+        self.age = (age + 1).clamp(max=self.steps)
+        return movers._replace(pos=self.pos[slot, arena], vel=self.vel[slot, arena]), age
+
+
+def predicted(movers: MovingDiscs, age: Tensor) -> MovingDiscs:
+    """``movers`` reported ``age`` ``[B]`` seconds ago brought forward to now at their velocities
+    then: what a shield does with stamped tracks."""
+    return movers._replace(pos=movers.pos + movers.vel * age.to(movers.pos.dtype).view(-1, 1, 1))
 
 
 def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radius: float,
