@@ -196,6 +196,24 @@ def test_runner_needs_no_torch():
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
+def test_tracks_are_brought_forward_by_their_age():
+    scan = LaserScan(np.full(360, 3.5), 0.0, math.pi / 180, 0.12, 3.5)
+    poses = np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 1.0], [3.0, 1.0, 0.0], [4.0, 4.0, 3.0]])
+    goals = np.array([[4.0, 1.0], [1.0, 4.0], [2.5, 2.5], [0.5, 0.5]])
+    old = np.array([[1.5, 1.2, -0.2, 0.0, 0.2]])  # 0.5 s before the scan, heading for robot 0
+    now = np.array([[1.4, 1.2, -0.2, 0.0, 0.2]])
+    commands, tracks = [], []
+    for movers, age in ((old, 0.5), (now, 0.0)):
+        r = PolicyRunner(ACTOR, robot=0, mover_shield=1.0)
+        r.reset(scan, poses, goals, movers=movers, movers_age=age)
+        commands.append(r.act(scan, poses, goals, movers=movers, movers_age=age))
+        tracks.append(r.tracks)
+    assert commands[0] == commands[1]
+    np.testing.assert_allclose(tracks[0], now)
+    with pytest.raises(ValueError, match="movers_age"):
+        PolicyRunner(ACTOR, robot=0, mover_shield=1.0).reset(scan, poses, goals, movers=old, movers_age=-0.1)
+
+
 def test_bad_inputs_are_named():
     r = PolicyRunner(ACTOR, robot=0)
     scan, none = LaserScan(np.zeros(360), 0.0, math.pi / 180, 0.12, 3.5), np.zeros((0, 5))

@@ -342,9 +342,11 @@ class PolicyRunner:
         """Whether ``act`` needs ``movers=``: the policy reads tracks, or the mover shield does."""
         return self.tracked > 0 or self.mover_shield is not None
 
-    def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None,
+                age: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """``[K, 4]`` features and ``[K]`` mask of the tracked movers ``[n, 5]`` (x, y, vx, vy,
-        radius in the poses' frame) as ``mrta.envs.observation.tracked_movers`` computes them."""
+        radius in the poses' frame), measured ``age`` seconds before the scan and brought forward
+        by it at their velocities, as ``mrta.envs.observation.tracked_movers`` computes them."""
         K = self.tracked
         feat, mask = np.zeros((K, 4)), np.zeros(K, dtype=bool)
         self.tracks = np.zeros((0, 5))
@@ -357,6 +359,10 @@ class PolicyRunner:
         tracks = np.asarray(movers, np.float64)
         if tracks.ndim != 2 or tracks.shape[1] != 5:
             raise ValueError(f"movers must be [n, 5] (x, y, vx, vy, radius), got shape {list(tracks.shape)}")
+        if not (math.isfinite(age) and age >= 0):
+            raise ValueError(f"movers_age must be >= 0 (s), got {age}")
+        if age:
+            tracks = np.concatenate((tracks[:, :2] + age * tracks[:, 2:4], tracks[:, 2:]), axis=1)
         self.tracks = tracks
         if K == 0:
             return feat, mask
@@ -371,11 +377,12 @@ class PolicyRunner:
         return feat, mask
 
     # -- episode ------------------------------------------------------------------------------
-    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, movers: np.ndarray | None = None) -> tuple[float, float]:
+    def reset(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, movers: np.ndarray | None = None,
+              movers_age: float = 0.0) -> tuple[float, float]:
         """Start an episode (the history is filled with this first frame, derivatives 0) and
         return its first command, as ``act``."""
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
-        self.mover_obs = self._movers(pos, yaw, movers)
+        self.mover_obs = self._movers(pos, yaw, movers, movers_age)
         self.pose = pos[self.robot], float(yaw[self.robot])
         dist, bearing = self._polar(pos, yaw, gpos)
         valid = ract[:, None] & gact[None, :]
@@ -409,20 +416,22 @@ class PolicyRunner:
             self.done[winner] = True
 
     def act(self, scan: LaserScan, poses: np.ndarray, goals: np.ndarray, t: float | None = None,
-            movers: np.ndarray | None = None) -> tuple[float, float]:
+            movers: np.ndarray | None = None, movers_age: float = 0.0) -> tuple[float, float]:
         """The command after the previous one ran for a control period: ``(linear m/s, angular
         rad/s)``. ``poses`` ``[n, 3]`` (x, y, yaw) of the team in a common frame, this robot at
         slot ``robot``; ``goals`` ``[m, 2]``; ``t`` seconds since the episode started (by
         default control periods counted since ``reset``); ``movers`` ``[n, 5]`` the tracked
         moving obstacles (x, y, vx, vy, radius in the poses' frame), required by a policy
-        trained with ``observation.movers`` and ignored by others."""
+        trained with ``observation.movers`` or a mover shield and ignored by others;
+        ``movers_age`` how many seconds before the scan they were measured (a tracker's stamp):
+        they are brought forward by it (the simulator's ``robots.mover_shield_delay``)."""
         if self.last_observation is None:
             raise RuntimeError("call reset() at the episode start before act()")
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
         if not (np.array_equal(ract, self.ract) and np.array_equal(gact, self.gact)):
             raise ValueError("the number of robots and goals is fixed for an episode: call reset() to change it")
         self.steps += 1
-        self.mover_obs = self._movers(pos, yaw, movers)
+        self.mover_obs = self._movers(pos, yaw, movers, movers_age)
         self.pose = pos[self.robot], float(yaw[self.robot])
         dist, bearing = self._polar(pos, yaw, gpos)
         self._claim(dist)
