@@ -15,7 +15,6 @@ robots:
   mover_shield_delay: 0.0       # age (s) of the mover tracks the shield reads (a tracker's latency), brought forward to now; 0: current
   held_goal_margin: null        # keep-out (m): linear speed capped so a robot's centre stays this far outside the tolerance of goals others hold; null: off
   stall_recovery: null          # seconds a robot stalled for 2 s (within 2 cm) turns in place towards open space; null: off
-  layers_mode: act              # act: the robots execute the layers' commands; label: they execute the policy's, the layers' are reported as labels
 goals:
   slots: 4                      # goal slots (fixed for a run)
   count: 4                      # active goals (= robots in the paper)

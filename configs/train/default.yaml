@@ -41,7 +41,7 @@ model:
   critic: decentralized       # decentralized | centralized: the value head also reads the teammates' mean trunk output
   goals: flat                 # flat | set: one token per goal through a DeepSets encoder (any goal order)
 ppo:
-  loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | LayerImitationPPOLoss | package.module:Class
+  loss: ClipPPOLoss           # ClipPPOLoss | KLPENPPOLoss | PPOLoss | A2CLoss | package.module:Class
   loss_kwargs: {}             # extra keyword arguments of the loss module
   gamma: 0.99                 # discount
   lmbda: 0.95                 # GAE lambda

@@ -144,9 +144,6 @@ class MultiRobotEnv(EnvBase):
         out["agents", "reached_goal"] = torch.zeros_like(agent_done)
         out["agents", "at_claimed_goal"] = torch.zeros_like(agent_done)
         out["agents", "reward_terms"] = {n: torch.zeros(*self.batch_size, self.R, 1, device=self.device) for n in self._term_names}
-        if self.layers.label:
-            still = torch.zeros(*self.batch_size, self.R, device=self.device)  # nothing commanded yet
-            out["agents"].update(self.layers.labels(still, still, still, still, still.bool()))
         return out
 
     def _restart_observation(self, idx: torch.Tensor) -> None:
@@ -202,11 +199,7 @@ class MultiRobotEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         w = self.world
         v, omega = commands(tensordict, self.spec, (*self.batch_size, self.R), self.device)
-        layered = self.layers(v, omega, w, self.observer)
-        if self.layers.label:  # the robots drive the policy's commands; the layers' become labels
-            labels = self.layers.labels(v, omega, *layered, w.robot_active & ~w.robot_done)
-        else:
-            v, omega = layered
+        v, omega = self.layers(v, omega, w, self.observer)
         ev = w.step(v, omega)
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
@@ -241,8 +234,6 @@ class MultiRobotEnv(EnvBase):
             "at_claimed_goal": (ev.occupied & ev.acting).unsqueeze(-1),
         })
         out["agents", "reward_terms"] = {k: v.unsqueeze(-1) for k, v in parts.items()}
-        if self.layers.label:
-            out["agents"].update(labels)
         return out
 
     def _mover_gap(self) -> torch.Tensor:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from mrta.envs.actions import ACTION_BINS, held_goal_speed, monitor_speed
+from mrta.envs.actions import held_goal_speed, monitor_speed
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
 from mrta.envs.recovery import StallRecovery
@@ -40,8 +40,6 @@ class SafetyLayers:
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
         self.any = any(x is not None for x in (r.stall_recovery, r.held_goal_margin, r.mover_shield, r.stop_distance))
         """Whether any layer is on (off: ``__call__`` returns the commands as they are)."""
-        self.label = r.layers_mode == "label"
-        """``robots.layers_mode: label``: the layers' commands are labels, the robots execute the policy's."""
 
     def reset(self, idx: Tensor, robot_pos: Tensor) -> None:
         """Arenas ``idx`` restart (their robots at ``robot_pos``)."""
@@ -74,31 +72,3 @@ class SafetyLayers:
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
             v = monitor_speed(v, omega, observer.lidar, self.scan_angles, r.radius, r.stop_distance, dt)
         return v, omega
-
-    def bins(self, v: Tensor, omega: Tensor) -> tuple[Tensor, Tensor]:
-        """The action bins ``[B, R]`` (int64) nearest to commands ``v``, ``omega`` (the inverse of
-        ``mrta.envs.actions.bin_speeds``): the linear bin rounded down, so that a cap the layers
-        set still holds, and clamped to the bins (a reverse under forward-only bins is bin 0);
-        the angular bin rounded to the nearest."""
-        r = self.spec.robots
-        fwd = r.max_linear_speed
-        rev = fwd if r.max_reverse_speed is None else r.max_reverse_speed
-        half = 0.5 * (ACTION_BINS - 1)
-        lin = ((v - 0.5 * (fwd - rev)) / (0.5 * (fwd + rev)) + 1.0) * half
-        ang = (omega / r.max_angular_speed + 1.0) * half
-        top = ACTION_BINS - 1
-        # 1e-4 of a bin: a command exactly on a bin (up to float32 rounding) stays on it
-        return (lin + 1e-4).floor().clamp(0, top).long(), ang.round().clamp(0, top).long()
-
-    def labels(self, v: Tensor, omega: Tensor, v_layers: Tensor, omega_layers: Tensor, driving: Tensor) -> dict:
-        """The step's entries under ``"agents"`` of ``robots.layers_mode: label``: the bins of the
-        layers' commands ``v_layers``, ``omega_layers`` (``layer_action``) and, ``[B, R, 1]``, where
-        a driving robot's layers changed the policy's ``v``, ``omega`` into a command the bins can
-        drive (``layer_intervened``). A reverse under forward-only bins is no label: its nearest
-        bin, a stop, is not the escape the layers chose."""
-        lin, ang = self.bins(v_layers, omega_layers)
-        r = self.spec.robots
-        slowest = -(r.max_linear_speed if r.max_reverse_speed is None else r.max_reverse_speed)
-        changed = ((v_layers != v) | (omega_layers != omega)) & (v_layers >= slowest)
-        return {("layer_action", "linear"): lin, ("layer_action", "angular"): ang,
-                "layer_intervened": (changed & driving).unsqueeze(-1)}

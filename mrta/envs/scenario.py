@@ -172,10 +172,6 @@ def _check_ranges(s: ScenarioSpec) -> None:
     held = s.robots.held_goal_margin
     need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
          f"must be null or a margin > 0 (m), got {held}")
-    layered = any(x is not None for x in (stop, shield, held, s.robots.stall_recovery))
-    need(s.robots.layers_mode in ("act", "label"), "robots.layers_mode", f"must be 'act' or 'label', got {s.robots.layers_mode!r}")
-    need(s.robots.layers_mode == "act" or layered, "robots.layers_mode",
-         "'label' needs a safety layer on (robots.stop_distance, mover_shield, held_goal_margin or stall_recovery)")
     turn = s.robots.stall_recovery
     need(turn is None or (math.isfinite(turn) and turn > 0), "robots.stall_recovery",
          f"must be null or a turn time > 0 (s), got {turn}")

@@ -49,13 +49,6 @@ class Robots:
     earlier (since the episode began at most), which the shield brings forward to now at their
     velocities then, as with stamped tracks; a turn or bounce within the delay is missed. ``0``:
     the current ones. Simulation only: on a robot the tracker's own latency applies."""
-    layers_mode: str = "act"
-    """What the safety layers above do with their commands. ``act``: the robots execute them.
-    ``label``: the robots execute the policy's own commands, and every step reports the bins
-    nearest to what the layers would have commanded (``("agents", "layer_action", "linear"/
-    "angular")``, the linear bin rounded down so the cap holds, a reverse as bin 0) with
-    ``("agents", "layer_intervened")``, for a loss that imitates them on the policy's own states
-    (``mrta.train.losses.LayerImitationPPOLoss``). Needs at least one layer on."""
     held_goal_margin: float | None = None
     """Held-goal keep-out (m): each step a driving robot's linear command is capped so that its
     centre stays this margin outside ``goals.tolerance`` of every goal another robot holds, the

@@ -62,10 +62,6 @@ def env_specs(spec: ScenarioSpec, num_envs: int, reward_terms: list[str], device
         shape=(B, R),
         device=dev,
     )
-    act = Categorical(ACTION_BINS, shape=(B, R), dtype=torch.int64, device=dev)
-    if spec.robots.layers_mode == "label":  # the layers' commands as bins, and where they differ from the policy's
-        agents["layer_action"] = Composite(linear=act.clone(), angular=act.clone(), shape=(B, R), device=dev)
-        agents["layer_intervened"] = flag(R, 1)
     observation = Composite(
         agents=agents,
         success=flag(1),
@@ -74,6 +70,7 @@ def env_specs(spec: ScenarioSpec, num_envs: int, reward_terms: list[str], device
         shape=(B,),
         device=dev,
     )
+    act = Categorical(ACTION_BINS, shape=(B, R), dtype=torch.int64, device=dev)
     action = Composite(
         agents=Composite(action=Composite(linear=act, angular=act.clone(), shape=(B, R)), shape=(B, R)),
         shape=(B,),

@@ -43,48 +43,6 @@ class CompositeA2CLoss(A2CLoss):
         return entropy.unsqueeze(-1)
 
 
-LABELLED = ("agents", "layer_intervened")
-"""The entry of ``robots.layers_mode: label`` that ``LayerImitationPPOLoss`` needs."""
-NO_LABELS = ("ppo.loss: LayerImitationPPOLoss needs the safety layers' labels: set "
-             "env.overrides.robots.layers_mode=label with a layer on (e.g. env.overrides.robots.mover_shield=1.0)")
-
-
-class LayerImitationPPOLoss(ClipPPOLoss):
-    """``ClipPPOLoss`` plus ``loss_imitation``: ``imitation_coeff`` times the mean over the
-    minibatch's agent-steps of the policy's negative log-likelihood of the safety layers' bins,
-    on the steps where the layers changed the policy's command (``robots.layers_mode: label``:
-    the robots drive the policy's commands, so the labels are on the policy's own states, as in
-    DAgger). It reads ``("agents", "layer_action", "linear"/"angular")`` and ``("agents",
-    "layer_intervened")``, which the trainer takes from each step's ``"next"``; it also reports
-    ``imitation_fraction``, the share of agent-steps that carried a label.
-    """
-
-    def __init__(self, *args: Any, imitation_coeff: float = 1.0, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        if not (isinstance(imitation_coeff, (int, float)) and 0 <= imitation_coeff < float("inf")):
-            raise ConfigError(f"ppo.loss_kwargs.imitation_coeff: must be a number >= 0, got {imitation_coeff!r}")
-        self.imitation_coeff = float(imitation_coeff)
-        self._dist = None
-
-    def _log_weight(self, tensordict: TensorDictBase, adv_shape: torch.Size):
-        out = super()._log_weight(tensordict, adv_shape)
-        self._dist = out[1]  # the current policy's distribution, for the imitation term below
-        return out
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if LABELLED not in tensordict.keys(True):
-            raise ConfigError(NO_LABELS)
-        out = super().forward(tensordict)
-        dist, self._dist = self._dist, None
-        where = tensordict["agents", "layer_intervened"].squeeze(-1).float()
-        nll = torch.zeros_like(where)
-        for key, head in dist.dists.items():  # one categorical per action head
-            nll = nll - head.log_prob(tensordict["agents", "layer_action", key[-1]])
-        out["loss_imitation"] = self.imitation_coeff * (where * nll).mean()
-        out["imitation_fraction"] = where.mean()
-        return out
-
-
 AGENT_KEYS = {
     "value": ("agents", "state_value"),
     "advantage": ("agents", "advantage"),
@@ -100,7 +58,6 @@ LOSSES: dict[str, type[LossModule]] = {
     "KLPENPPOLoss": KLPENPPOLoss,
     "PPOLoss": PPOLoss,
     "A2CLoss": CompositeA2CLoss,
-    "LayerImitationPPOLoss": LayerImitationPPOLoss,
 }
 
 

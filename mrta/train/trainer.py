@@ -49,7 +49,7 @@ from mrta.train.checkpoint import CheckpointError, CheckpointManager, RunLock, l
 from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, env_overrides
 from mrta.train.history import FrameHistory, stacked_policy
 from mrta.train.logging import MetricLogger
-from mrta.train.losses import AGENT_KEYS, LABELLED, NO_LABELS, LayerImitationPPOLoss, make_loss
+from mrta.train.losses import AGENT_KEYS, make_loss
 
 
 class TrainingDiverged(RuntimeError):
@@ -181,7 +181,6 @@ class Trainer:
             self._init_weights(Path(cfg.init_from))
         self.model.to(self.device)
         self.compute_dtype = set_precision(self.model, cfg.model.precision, self.device)
-        labelled = LABELLED in probe.observation_spec.keys(True)
         probe.close()
         self.policy = self.model.get_policy_operator()
         self.critic = self.model.get_value_operator()
@@ -192,8 +191,6 @@ class Trainer:
             self.encode = encoder_operator_of(self.model)
             heads = self.model.get_policy_head(), self.model.get_value_head()
             self.loss = make_loss(cfg.ppo.loss, *heads, ppo=cfg.ppo)
-        if isinstance(self.loss, LayerImitationPPOLoss) and not labelled:
-            raise ConfigError(NO_LABELS)
         # values: computed with the actions in collection (the collector runs the whole
         # actor-critic), completed by ``rollout_values()``
         self.gae = GAE(gamma=cfg.ppo.gamma, lmbda=cfg.ppo.lmbda, value_network=None, average_gae=False)
@@ -369,8 +366,6 @@ class Trainer:
             self.rollout_values(data)
             self.gae(data)
         agents = data["agents"]
-        if LABELLED in data["next"].keys(True):  # robots.layers_mode: label
-            agents.update(data["next", "agents"].select("layer_action", "layer_intervened"))  # step t's labels
         acting = agents["active"].squeeze(-1)
         if self.core is None:
             # [n] agent-steps where the robot was driving, without the collection's trunk output:
