@@ -347,6 +347,25 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
 
 
+def test_compare_ends_quietly_when_its_reader_closes_stdout(tmp_path):
+    """``compare.py ... | head``: the reader gone before the JSON is written gives exit 141, no traceback."""
+    records = [{"index": i, "layout_seed": i, "success": True, "makespan": 10.0 + i} for i in range(3)]
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    import os
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to the pipe now fails with EPIPE
+    script = Path(__file__).resolve().parents[1] / "scripts" / "compare.py"
+    try:
+        res = subprocess.run([sys.executable, str(script), f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"],
+                             stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr
+
+
 def test_paired_comparison_splits_the_makespan_by_allocation():
     """Same robot on every goal in both runs or not: the makespan ratio of each group, and each
     run's mean time of its first, second, ... claim."""

@@ -7,12 +7,14 @@ over episodes; on the episodes both succeed in, the makespan ratio ``mean(a) / m
 its paired bootstrap interval, and the same ratio split by allocation: on the episodes that end
 with every goal claimed by the same robot in both runs and on the others, with each run's mean
 time of its first, second, ... goal claim (where the makespan goes: driving or allocation).
-Exit status 2 on a missing file or episodes that do not match.
+Exit status 2 on a missing file or episodes that do not match; 141 (a shell's SIGPIPE status) when
+the reader of stdout closes it first (``| head``), without a traceback.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -108,7 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"compare: error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps({"a": str(flat["a"]), "b": str(flat["b"]), **result}, indent=2))
+    try:
+        print(json.dumps({"a": str(flat["a"]), "b": str(flat["b"]), **result}, indent=2), flush=True)
+    except BrokenPipeError:
+        # stdout's reader left: point stdout at /dev/null so the interpreter's last flush is silent
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return 0
 
 
