@@ -182,8 +182,6 @@ def slot_overrides(curriculum: Curriculum, base: Any) -> dict[str, dict[str, int
 
 def _check_against(curriculum: Curriculum, base: Any) -> None:
     """Apply every stage to a small environment of scenario ``base`` and spawn it."""
-    import torch
-
     from mrta.envs import MultiRobotEnv
     from mrta.envs.spawn import SpawnError
 
@@ -193,7 +191,7 @@ def _check_against(curriculum: Curriculum, base: Any) -> None:
         label = _label(i, st.name)
         try:
             env.set_stage(st.scenario, i)
-            env.world.reset(torch.ones(8, dtype=torch.bool))
+            env.reset()
         except ConfigError as e:
             raise ConfigError(f"{label}: scenario: {e}") from None
         except SpawnError as e:

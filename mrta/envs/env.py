@@ -116,10 +116,15 @@ class MultiRobotEnv(EnvBase):
         return self.stages.pending
 
     # -- EnvBase -------------------------------------------------------------------------------
+    def seed_spawner(self, seed: int) -> None:
+        """Seed the generator the next resets spawn from, keeping the layouts the arenas hold
+        (``set_seed`` also makes the next reset draw new ones)."""
+        self.world.generator.manual_seed(int(seed))
+
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
-        self.world.generator.manual_seed(int(seed))
+        self.seed_spawner(seed)
         self.world.has_layout.zero_()  # the next reset draws new layouts: a seed fixes the episodes it starts
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:

@@ -23,8 +23,8 @@ class Claims(NamedTuple):
 
 
 def _last(x: Tensor) -> Tensor:
-    """``[B, R, G]`` as a contiguous ``[B, G, R]``: CPU ``argmin``/``argmax`` over a short inner
-    dimension are several times faster than over a strided one, with the same result."""
+    """``[B, R, G]`` as a contiguous ``[B, G, R]``, so that CPU ``argmin``/``argmax`` over robots
+    run over a contiguous inner dimension (their fast case; same result as the strided one)."""
     return x.transpose(1, 2).contiguous()
 
 

@@ -44,7 +44,7 @@ def episode_seed(seed: int, index: int) -> int:
 
 def _reset_arena(env: MultiRobotEnv, td: TensorDictBase, arena: int, seed: int) -> TensorDictBase:
     """Start a new episode in ``arena`` alone, spawned from ``seed``."""
-    env.world.generator.manual_seed(seed)
+    env.seed_spawner(seed)
     mask = torch.zeros(env.batch_size[0], 1, dtype=torch.bool, device=env.device)
     mask[arena] = True
     td.set("_reset", mask)

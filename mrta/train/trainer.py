@@ -369,8 +369,8 @@ class Trainer:
         acting = agents["active"].squeeze(-1)
         if self.core is None:
             # [n] agent-steps where the robot was driving, without the collection's trunk output:
-            # the loss's actor recomputes it (the critic reads that one), and it is 45% of the bytes
-            # every minibatch would gather
+            # the loss's actor recomputes it (the critic reads that one), so minibatches need not
+            # gather it
             flat = agents.exclude(HIDDEN[1:])[acting]
             batch = TensorDict({"agents": flat}, batch_size=flat.batch_size)
             where = acting.nonzero() if self.frames is not None else None  # [n, (arena, step, robot)]
