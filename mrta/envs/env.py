@@ -115,12 +115,12 @@ class MultiRobotEnv(EnvBase):
     def stage_spec(self) -> ScenarioSpec:
         return self.stages.pending
 
-    # -- EnvBase -------------------------------------------------------------------------------
     def seed_spawner(self, seed: int) -> None:
         """Seed the generator the next resets spawn from, keeping the layouts the arenas hold
         (``set_seed`` also makes the next reset draw new ones)."""
         self.world.generator.manual_seed(int(seed))
 
+    # -- EnvBase -------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
