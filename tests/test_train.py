@@ -118,18 +118,40 @@ def test_the_success_window_best_pt_is_judged_on_is_logged(tmp_path, monkeypatch
     assert (run_dir / "logs" / "scalars" / "train" / "success_rate_window.csv").is_file()
 
 
-def first_losses(tmp_path, name):
+def first_losses(tmp_path, name, between=lambda: None):
+    """The first iteration's metrics of a smoke run; ``between`` runs after construction."""
     from mrta.train.trainer import Trainer, prepare_run_dir
 
     cfg = load_train_config(smoke(tmp_path, f"exp_name={name}", "collector.total_frames=256"))
     run_dir, _ = prepare_run_dir(cfg)
     seen = []
-    Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)]).run()
+    trainer = Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)])
+    between()
+    trainer.run()
     return seen[0]
 
 
 def test_same_seed_same_first_iteration(tmp_path):
     a, b = first_losses(tmp_path, "a"), first_losses(tmp_path, "b")
+    for key in ("train/loss_objective", "train/loss_critic", "train/loss_entropy"):
+        assert a[key] == b[key], key
+
+
+def test_a_run_draws_from_its_own_stream_and_leaves_the_process_generators_alone(tmp_path):
+    """Seeding is the trainer's, not the process's: the caller's generators are where they
+    were after a run, and draws of other code between construction and ``run()`` change nothing."""
+    import random
+
+    import numpy as np
+
+    torch.manual_seed(7)
+    np.random.seed(7)
+    random.seed(7)
+    before = torch.get_rng_state(), np.random.get_state()[1].copy(), random.getstate()
+    a = first_losses(tmp_path, "a")
+    assert torch.equal(torch.get_rng_state(), before[0])
+    assert (np.random.get_state()[1] == before[1]).all() and random.getstate() == before[2]
+    b = first_losses(tmp_path, "b", between=lambda: (torch.rand(1000), np.random.rand(10), random.random()))
     for key in ("train/loss_objective", "train/loss_critic", "train/loss_entropy"):
         assert a[key] == b[key], key
 

@@ -14,7 +14,6 @@ push the new weights to the collector; log and checkpoint.
 from __future__ import annotations
 
 import copy
-import random
 import signal
 import threading
 import time
@@ -23,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import set_composite_lp_aggregate
@@ -50,6 +48,7 @@ from mrta.train.config import TrainConfig, collector_backend, config_to_yaml, en
 from mrta.train.history import FrameHistory, stacked_policy
 from mrta.train.logging import MetricLogger
 from mrta.train.losses import AGENT_KEYS, make_loss
+from mrta.train.streams import RandomStreams
 
 
 class TrainingDiverged(RuntimeError):
@@ -134,10 +133,12 @@ def padded_length(n: int) -> int:
 class Trainer:
     """Builds everything from a validated ``TrainConfig`` in ``run_dir``; ``run()`` trains.
 
-    Construction seeds Python's, NumPy's and torch's global generators with ``cfg.seed`` (the
-    network's initial weights and the collector's action samples come from torch's), and a
-    resumed run restores them from its checkpoint: a run is reproducible from its config, and
-    other code in the process shares those generators.
+    Construction and ``run()`` draw from ``self.streams``, the global generators seeded with
+    ``cfg.seed`` (the network's initial weights, the collector's action samples, the minibatch
+    permutations) and put back to the caller's state when they return; a resumed run restores
+    the stream from its checkpoint. A run is reproducible from its config whatever else the
+    process draws. The steps called on their own (``update``, ``validate``) draw from whatever
+    the caller has installed.
     """
 
     BEST_WINDOW = 100
@@ -147,8 +148,10 @@ class Trainer:
         self.cfg, self.run_dir = cfg, run_dir
         self.lock = RunLock(run_dir)  # one writer per run directory, released when run() ends
         self._owns_ray = False
+        self.streams = RandomStreams(cfg.seed, cuda=torch.device(cfg.device).type == "cuda")
         try:
-            self._setup(cfg, resume_from, callbacks)
+            with self.streams:
+                self._setup(cfg, resume_from, callbacks)
         except BaseException:
             self._release()
             raise
@@ -167,7 +170,6 @@ class Trainer:
         """Everything but the lock: model, loss, optimizer, curriculum, collector, logger."""
         self.callbacks = list(callbacks)
         self.device = torch.device(cfg.device)
-        self._seed(cfg.seed)
         self.env_overrides = env_overrides(cfg)
         probe = EnvFactory(cfg.env.scenario, self.env_overrides, 1, cfg.device, False)()
         self.shapes = ObservationShapes.from_spec(probe.observation_spec)
@@ -249,12 +251,6 @@ class Trainer:
             raise CheckpointError(f"init_from={path}: {first_line(e)}") from None
         restore(self.model, weights, path)
 
-    @staticmethod
-    def _seed(seed: int) -> None:
-        random.seed(seed)
-        np.random.seed(seed % 2**32)
-        torch.manual_seed(seed)
-
     # -- checkpoint state ----------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
         return {
@@ -263,8 +259,7 @@ class Trainer:
             "scheduler": self.sched.state_dict(),
             "loss": self.loss.state_dict(),
             "counters": dict(self.counters.__dict__),
-            "rng": {"torch": torch.get_rng_state(), "numpy": torch.from_numpy(np.random.get_state()[1].astype(np.int64)),
-                    "python": torch.tensor(random.getstate()[1], dtype=torch.int64)},
+            "rng": self.streams.state_dict(),
             "config": to_dict(self.cfg),
             "curriculum": self.curriculum_state,
             "observation_shapes": dict(self.shapes.__dict__),
@@ -277,11 +272,7 @@ class Trainer:
         self.sched.load_state_dict(state["scheduler"])
         self.loss.load_state_dict(state["loss"])
         self.counters = Counters(**state["counters"])
-        torch.set_rng_state(state["rng"]["torch"])
-        np_state = np.random.get_state()
-        np.random.set_state((np_state[0], state["rng"]["numpy"].numpy().astype(np.uint32), *np_state[2:]))
-        py = random.getstate()
-        random.setstate((py[0], tuple(int(x) for x in state["rng"]["python"]), py[2]))
+        self.streams.load_state_dict(state["rng"])
         self.curriculum_state = state.get("curriculum")
         if self.scheduler is not None and self.curriculum_state is not None:
             self.scheduler.load_state_dict(self.curriculum_state)
@@ -510,8 +501,13 @@ class Trainer:
         else:
             self.collector.update_policy_weights_()
 
-    @PER_HEAD_LOG_PROBS
     def run(self) -> Counters:
+        """Train to ``collector.total_frames`` (or a stop signal), drawing from ``self.streams``."""
+        with self.streams:
+            return self._run()
+
+    @PER_HEAD_LOG_PROBS
+    def _run(self) -> Counters:
         cfg = self.cfg
         every = cfg.checkpoint.every_frames
         next_ckpt = (self.counters.frames // every + 1) * every
