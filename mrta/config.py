@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import signal
 import sys
 import types
@@ -229,6 +230,19 @@ def sigterm_as_interrupt(signum: int, frame: Any) -> None:
     """A ``signal.SIGTERM`` handler that raises ``KeyboardInterrupt`` as Ctrl-C does, so a
     command ends a terminated run by the same one-line path as an interrupted one."""
     raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def print_result(text: str) -> int:
+    """Print a command's result on stdout; the command's exit status: 0, or 141 (a shell's status
+    for SIGPIPE) where stdout's reader has gone (``... | head``), without a traceback. stdout then
+    points at /dev/null, so the interpreter's last flush is silent. Commands print after writing
+    their files, so a closed pipe loses nothing."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    return 0
 
 
 def cli_args(argv: list[str] | None, doc: str | None) -> list[str] | None:

@@ -366,6 +366,24 @@ def test_compare_ends_quietly_when_its_reader_closes_stdout(tmp_path):
     assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr
 
 
+def test_eval_ends_quietly_when_its_reader_closes_stdout_and_keeps_its_report(tmp_path):
+    """``eval.py ... | head``: the tables print after the files are written, so a closed pipe
+    gives exit 141 without a traceback and the report is whole."""
+    import os
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    script = Path(__file__).resolve().parents[1] / "scripts" / "eval.py"
+    try:
+        res = subprocess.run([sys.executable, str(script), "policy=random", "episodes=2", "num_envs=2", "plot_episodes=0",
+                              "gif_episodes=0", "progress_bar=false", f"out={tmp_path / 'r'}"],
+                             stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(write_end)
+    assert res.returncode == 141 and "Traceback" not in res.stderr, res.stderr
+    assert json.loads((tmp_path / "r" / "report.json").read_text())["episodes"] == 2
+
+
 def test_paired_comparison_splits_the_makespan_by_allocation():
     """Same robot on every goal in both runs or not: the makespan ratio of each group, and each
     run's mean time of its first, second, ... claim."""

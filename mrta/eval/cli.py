@@ -21,7 +21,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from mrta.config import ConfigError, build, cli_args, merge, nest, sigterm_as_interrupt, to_dict
+from mrta.config import (
+    ConfigError,
+    build,
+    cli_args,
+    merge,
+    nest,
+    print_result,
+    sigterm_as_interrupt,
+    to_dict,
+)
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
 from mrta.host import StealMeter
@@ -300,9 +309,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
-    print(markdown(report))
-    print(f"written to {out_dir(cfg)}")
-    return 0
+    return print_result(f"{markdown(report)}\nwritten to {out_dir(cfg)}")
 
 
 if __name__ == "__main__":

@@ -14,14 +14,13 @@ the reader of stdout closes it first (``| head``), without a traceback.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mrta.config import ConfigError, cli_args
+from mrta.config import ConfigError, cli_args, print_result
 from mrta.train.config import parse_overrides
 
 
@@ -110,13 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"compare: error: {e}", file=sys.stderr)
         return 2
-    try:
-        print(json.dumps({"a": str(flat["a"]), "b": str(flat["b"]), **result}, indent=2), flush=True)
-    except BrokenPipeError:
-        # stdout's reader left: point stdout at /dev/null so the interpreter's last flush is silent
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
-    return 0
+    return print_result(json.dumps({"a": str(flat["a"]), "b": str(flat["b"]), **result}, indent=2))
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mrta.config import ConfigError, build, cli_args, to_dict
+from mrta.config import ConfigError, build, cli_args, print_result, to_dict
 from mrta.train.config import parse_overrides
 
 
@@ -108,11 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sim_parity: error: {e}", file=sys.stderr)
         return 2
     text = json.dumps(summary, indent=2)
-    print(text)
     if cfg.out:
         Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.out).write_text(text + "\n")
-    return 0
+    return print_result(text)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mrta.config import ConfigError, build, cli_args, merge
+from mrta.config import ConfigError, build, cli_args, merge, print_result
 from mrta.envs import make_env
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.train.checkpoint import CheckpointError, load, restore
@@ -96,8 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError, ConfigError) as e:
         print(f"mrta.train.evaluate: error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps(report, indent=2))
-    return 0
+    return print_result(json.dumps(report, indent=2))
 
 
 if __name__ == "__main__":
