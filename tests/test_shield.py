@@ -165,3 +165,35 @@ def test_scan_clearance_is_the_smallest_norm_of_the_differences():
     got = scan_clearance(p, pos, yaw, ranges, angles, 3.5, 0.2)
     assert torch.equal(got, want)
     assert torch.isinf(got[0]).all() and torch.isfinite(got[1:]).all()
+
+
+def test_seen_by_scan_reports_the_movers_the_scan_returns_from():
+    from mrta.envs.shield import seen_by_scan
+
+    pos, yaw, movers = one_arena((1.0, 3.5), (0.0, -0.2))  # 1 m straight ahead
+    ahead = torch.where(ANGLES.abs() < 0.15, 0.8 / ANGLES.cos(), torch.tensor(3.5)).view(1, 1, 360)  # beams on its near side
+    assert seen_by_scan(movers, pos, yaw, ahead, ANGLES, 3.5).tolist() == [[[True]]]
+    empty = torch.full((1, 1, 360), 3.5)  # no return at all: out of range or hidden
+    assert seen_by_scan(movers, pos, yaw, empty, ANGLES, 3.5).tolist() == [[[False]]]
+    wall = torch.where(ANGLES.abs() < 0.15, 0.5 / ANGLES.cos(), torch.tensor(3.5)).view(1, 1, 360)  # something nearer
+    assert seen_by_scan(movers, pos, yaw, wall, ANGLES, 3.5).tolist() == [[[False]]]
+    gone = movers._replace(active=torch.tensor([[False]]))
+    assert seen_by_scan(gone, pos, yaw, ahead, ANGLES, 3.5).tolist() == [[[False]]]
+
+
+def test_the_shield_acts_only_on_the_movers_a_robot_knows_of():
+    pos, yaw, movers = one_arena((1.55, 2.5), (-0.2, 0.0))  # 0.15 m apart, closing
+    args = (torch.tensor([[0.0]]), torch.tensor([[0.0]]), pos, yaw, torch.tensor([[True]]), 0.2, movers,
+            torch.full((1, 1, 360), 3.5), ANGLES, 3.5, GRID)
+    kw = {"horizon": 1.0, "margin": 0.05, "dt": 0.1}
+    default = shield(*args, **kw)
+    assert default[0].item() != 0.0  # it steps out of the way
+    assert shield(*args, **kw, known=torch.tensor([[[True]]])) == default
+    assert shield(*args, **kw, known=torch.tensor([[[False]]])) == (torch.tensor([[0.0]]), torch.tensor([[0.0]]))
+
+
+def test_the_shield_on_the_movers_its_scan_sees_still_steps_out_of_a_movers_way():
+    env = empty_env(robots={"mover_shield": 1.0, "mover_shield_seen_only": True})
+    place(env, robots=[(1.0, 2.5, math.pi / 2)], goals=[(4.0, 4.5)], moving=(2.5, 2.5, 0.2, -0.2, 0.0))
+    assert not any(step(env, MID, MID)["agents", "collision"].any() for _ in range(60))
+    assert load_scenario("full").robots.mover_shield_seen_only is False

@@ -17,7 +17,7 @@ from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
 from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
-from mrta.envs.shield import DelayedMovers, candidates, predicted, shield
+from mrta.envs.shield import DelayedMovers, candidates, predicted, seen_by_scan, shield
 from mrta.envs.sim import World
 
 
@@ -62,13 +62,17 @@ class SafetyLayers:
             v = held_goal_speed(v, omega, observer.dist, observer.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
         if r.mover_shield is not None:
-            movers = w.moving_discs()
+            movers = now = w.moving_discs()
             if self.delayed is not None:
                 movers, age = self.delayed(movers)
                 movers = predicted(movers, age * dt)
+            known = None
+            if r.mover_shield_seen_only:  # the current scan tells which movers a tracker would report
+                known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.lidar, self.scan_angles,
+                                     self.spec.lidar.range_max)
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, movers,
                               observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
-                              horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)
+                              horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt, known=known)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
             v = monitor_speed(v, omega, observer.lidar, self.scan_angles, r.radius, r.stop_distance, dt)
         return v, omega

@@ -49,6 +49,11 @@ class Robots:
     earlier (since the episode began at most), which the shield brings forward to now at their
     velocities then, as with stamped tracks; a turn or bounce within the delay is missed. ``0``:
     the current ones. Simulation only: on a robot the tracker's own latency applies."""
+    mover_shield_seen_only: bool = False
+    """Mover shield: read only the movers the robot's own last scan returns from (a return
+    within ``mrta.envs.shield.SEEN_TOLERANCE`` of the disc), as a tracker on the robot that keeps
+    no track out of sight; the others, behind obstacles, teammates or out of range, count as
+    absent. ``false``: every mover in the arena. Simulation only: on a robot the tracker decides."""
     held_goal_margin: float | None = None
     """Held-goal keep-out (m): each step a driving robot's linear command is capped so that its
     centre stays this margin outside ``goals.tolerance`` of every goal another robot holds, the

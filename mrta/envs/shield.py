@@ -25,6 +25,10 @@ from mrta.envs.physics import MovingDiscs
 FAR = 1e6
 """Where a beam without a return is put (m): farther from any path than every return is."""
 
+SEEN_TOLERANCE = 0.05
+"""How far (m) outside a mover's disc a return of the scan may lie and still count as one of its
+(``seen_by_scan``): a pooled reading's bearing is the mean of its beams'."""
+
 
 def candidates(v_max: float, w_max: float, device: torch.device | str = "cpu") -> Tensor:
     """``[25, 2]`` (m/s, rad/s) commands the shield chooses from: linear speeds
@@ -44,13 +48,28 @@ def paths(pos: Tensor, yaw: Tensor, v: Tensor, w: Tensor, steps: int, dt: float)
                                                  (step * heading.sin()).cumsum(-1)), -1)
 
 
-def mover_clearance(p: Tensor, radius: float, movers: MovingDiscs, dt: float) -> Tensor:
+def mover_clearance(p: Tensor, radius: float, movers: MovingDiscs, dt: float, known: Tensor | None = None) -> Tensor:
     """``[N, K]`` smallest free distance from discs moving along ``p`` ``[N, K, T, 2]`` (see
-    ``paths``) to the ``[N, M]`` movers going straight on at their current velocities."""
+    ``paths``) to the ``[N, M]`` movers going straight on at their current velocities; ``known``
+    ``[N, K, M]``: the movers each path's robot knows of (default: every active one)."""
     t = torch.arange(1, p.shape[2] + 1, device=p.device, dtype=p.dtype)
     m = movers.pos.unsqueeze(1) + movers.vel.unsqueeze(1) * (dt * t).view(1, -1, 1, 1)  # [N, T, M, 2]
     gap = (p.unsqueeze(-2) - m.unsqueeze(1)).norm(dim=-1) - movers.r[:, None, None, :] - radius  # [N, K, T, M]
-    return masked_min(gap, movers.active[:, None, None, :]).amin(-1)
+    mask = movers.active[:, None, :] if known is None else known
+    return masked_min(gap, mask.unsqueeze(-2)).amin(-1)
+
+
+def seen_by_scan(movers: MovingDiscs, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: Tensor,
+                 range_max: float) -> Tensor:
+    """``[B, R, M]`` whether a return of robot ``r``'s scan ``ranges`` ``[B, R, L]`` (bearings
+    ``angles`` ``[L]`` from its heading ``yaw`` ``[B, R]`` at ``pos`` ``[B, R, 2]``) lies within
+    ``SEEN_TOLERANCE`` of active mover ``m``'s disc: the movers a tracker on the robot would
+    report from this scan."""
+    bearing = yaw.unsqueeze(-1) + angles  # [B, R, L]
+    points = pos.unsqueeze(-2) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
+    returns = (ranges > 0) & (ranges < range_max - 1e-4)
+    gap = (points.unsqueeze(-2) - movers.pos[:, None, None]).norm(dim=-1) - movers.r[:, None, None]  # [B, R, L, M]
+    return ((gap <= SEEN_TOLERANCE) & returns.unsqueeze(-1)).any(-2) & movers.active.unsqueeze(1)
 
 
 def scan_clearance(p: Tensor, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: Tensor, range_max: float,
@@ -114,17 +133,18 @@ def predicted(movers: MovingDiscs, age: Tensor) -> MovingDiscs:
 
 def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radius: float,
            movers: MovingDiscs, ranges: Tensor, angles: Tensor, range_max: float, grid: Tensor, *,
-           horizon: float, margin: float, dt: float) -> tuple[Tensor, Tensor]:
+           horizon: float, margin: float, dt: float, known: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """The commands ``v``, ``w`` ``[B, R]`` of the ``acting`` robots after the shield (see the
     module), with their scans ``ranges`` ``[B, R, L]`` at ``angles`` ``[L]``: unchanged where
-    the robot's own command keeps ``margin`` from every mover for ``horizon`` seconds, else the
-    clearest of the policy's command and ``grid`` ``[K, 2]``. The candidates are only rolled out
-    for the robots that need them."""
+    the robot's own command keeps ``margin`` from every mover it knows of (``known`` ``[B, R, M]``,
+    e.g. ``seen_by_scan``; default: every active one) for ``horizon`` seconds, else the clearest
+    of the policy's command and ``grid`` ``[K, 2]``. The candidates are only rolled out for the
+    robots that need them."""
     steps = max(1, round(horizon / dt))
     B, R = v.shape
     own = paths(pos.reshape(-1, 2), yaw.reshape(-1), v.reshape(-1, 1), w.reshape(-1, 1), steps, dt)
     own = own.view(B, R, steps, 2)  # each arena's robots as the candidates of one row: no copy of the movers
-    unsafe = acting & (mover_clearance(own, radius, movers, dt) < margin)
+    unsafe = acting & (mover_clearance(own, radius, movers, dt, known) < margin)
     idx = unsafe.view(-1).nonzero().squeeze(-1)  # robots, flat over [B * R]
     if idx.numel() == 0:
         return v, w
@@ -133,7 +153,8 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     cand_w = torch.cat((w.reshape(-1)[idx, None], grid[:, 1].expand(n, K)), -1)
     pos_n, yaw_n = pos.reshape(-1, 2)[idx], yaw.reshape(-1)[idx]
     p = paths(pos_n, yaw_n, cand_v, cand_w, steps, dt)  # [n, 1 + K, T, 2]
-    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx // R] for x in movers)), dt)
+    known_n = None if known is None else known.reshape(B * R, 1, -1)[idx].expand(-1, p.shape[1], -1)
+    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx // R] for x in movers)), dt, known_n)
     to_scan = scan_clearance(p, pos_n, yaw_n, ranges.reshape(B * R, -1)[idx], angles, range_max, radius)
     best = torch.minimum(to_movers, to_scan).argmax(-1, keepdim=True)  # ties: the policy's own first
     v = v.reshape(-1).index_put((idx,), cand_v.gather(-1, best).squeeze(-1)).view(B, R)
