@@ -264,7 +264,8 @@ def test_training_interrupted_while_it_starts_ends_in_one_line(tmp_path, sig):
 # -- fuzzed scenario and curriculum dictionaries -----------------------------------------------------
 SECTIONS = {
     "arena": ["size"], "robots": ["slots", "count", "radius", "max_linear_speed", "max_reverse_speed", "max_angular_speed",
-               "stop_distance", "mover_shield", "mover_shield_margin", "mover_shield_delay", "mover_shield_seen_only"],
+               "stop_distance", "mover_shield", "mover_shield_margin", "mover_shield_delay", "mover_shield_seen_only",
+               "mover_shield_position_noise", "mover_shield_velocity_noise"],
     "goals": ["slots", "count", "tolerance", "resample", "resample_every"],
     "static_obstacles": ["circles", "boxes", "circle_radius", "box_half_size", "rotate_boxes", "circle_slots", "box_slots"],
     "moving_obstacles": ["count", "radius", "speed", "motion", "slots"],

@@ -197,3 +197,29 @@ def test_the_shield_on_the_movers_its_scan_sees_still_steps_out_of_a_movers_way(
     place(env, robots=[(1.0, 2.5, math.pi / 2)], goals=[(4.0, 4.5)], moving=(2.5, 2.5, 0.2, -0.2, 0.0))
     assert not any(step(env, MID, MID)["agents", "collision"].any() for _ in range(60))
     assert load_scenario("full").robots.mover_shield_seen_only is False
+
+
+def test_tracked_movers_carry_the_asked_error_and_none_by_default():
+    from mrta.envs.shield import tracked
+
+    n = 20000
+    movers = MovingDiscs(torch.ones(n, 1, 2), torch.zeros(n, 1, 2), torch.full((n, 1), 0.2),
+                         torch.ones(n, 1, dtype=torch.bool), torch.zeros(n, 1, 2))
+    g = torch.Generator().manual_seed(0)
+    assert tracked(movers, 0.0, 0.0, g) == movers
+    out = tracked(movers, 0.05, 0.1, g)
+    err_p, err_v = out.pos - movers.pos, out.vel - movers.vel
+    assert abs(err_p.mean()) < 0.002 and err_p.std().item() == pytest.approx(0.05, rel=0.03)
+    assert abs(err_v.mean()) < 0.004 and err_v.std().item() == pytest.approx(0.1, rel=0.03)
+    assert torch.equal(out.r, movers.r) and torch.equal(out.active, movers.active)
+
+
+def test_the_shield_on_noisy_tracks_still_steps_out_of_a_movers_way():
+    env = empty_env(robots={"mover_shield": 1.0, "mover_shield_position_noise": 0.02, "mover_shield_velocity_noise": 0.05})
+    place(env, robots=[(1.0, 2.5, math.pi / 2)], goals=[(4.0, 4.5)], moving=(2.5, 2.5, 0.2, -0.2, 0.0))
+    assert not any(step(env, MID, MID)["agents", "collision"].any() for _ in range(60))
+    for key in ("mover_shield_position_noise", "mover_shield_velocity_noise"):
+        assert getattr(load_scenario("full").robots, key) == 0.0
+        for bad in (-0.1, float("nan")):
+            with pytest.raises(ScenarioError, match=f"robots.{key}"):
+                load_scenario("full", robots={key: bad})

@@ -14,6 +14,8 @@ robots:
   mover_shield_margin: 0.05     # free distance (m) to every mover a command must keep over the horizon to pass
   mover_shield_delay: 0.0       # age (s) of the mover tracks the shield reads (a tracker's latency), brought forward to now; 0: current
   mover_shield_seen_only: false # shield reads only the movers its robot's last scan returns from (a tracker's view); false: all
+  mover_shield_position_noise: 0.0  # std (m) of a fresh Gaussian error on each mover coordinate the shield reads, each step; 0: exact
+  mover_shield_velocity_noise: 0.0  # std (m/s) of the same on each velocity component; 0: exact
   held_goal_margin: null        # keep-out (m): linear speed capped so a robot's centre stays this far outside the tolerance of goals others hold; null: off
   stall_recovery: null          # seconds a robot stalled for 2 s (within 2 cm) turns in place towards open space; null: off
 goals:

@@ -17,7 +17,7 @@ from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
 from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
-from mrta.envs.shield import DelayedMovers, candidates, predicted, seen_by_scan, shield
+from mrta.envs.shield import DelayedMovers, candidates, predicted, seen_by_scan, shield, tracked
 from mrta.envs.sim import World
 
 
@@ -66,6 +66,8 @@ class SafetyLayers:
             if self.delayed is not None:
                 movers, age = self.delayed(movers)
                 movers = predicted(movers, age * dt)
+            if r.mover_shield_position_noise or r.mover_shield_velocity_noise:
+                movers = tracked(movers, r.mover_shield_position_noise, r.mover_shield_velocity_noise, w.generator)
             known = None
             if r.mover_shield_seen_only:  # the current scan tells which movers a tracker would report
                 known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.lidar, self.scan_angles,

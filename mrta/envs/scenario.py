@@ -169,6 +169,9 @@ def _check_ranges(s: ScenarioSpec) -> None:
          f"must be >= 0 (m), got {s.robots.mover_shield_margin}")
     delay = s.robots.mover_shield_delay
     need(math.isfinite(delay) and delay >= 0, "robots.mover_shield_delay", f"must be >= 0 (s), got {delay}")
+    for key in ("mover_shield_position_noise", "mover_shield_velocity_noise"):
+        std = getattr(s.robots, key)
+        need(math.isfinite(std) and std >= 0, f"robots.{key}", f"must be a standard deviation >= 0, got {std}")
     held = s.robots.held_goal_margin
     need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
          f"must be null or a margin > 0 (m), got {held}")

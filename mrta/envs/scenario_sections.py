@@ -54,6 +54,12 @@ class Robots:
     within ``mrta.envs.shield.SEEN_TOLERANCE`` of the disc), as a tracker on the robot that keeps
     no track out of sight; the others, behind obstacles, teammates or out of range, count as
     absent. ``false``: every mover in the arena. Simulation only: on a robot the tracker decides."""
+    mover_shield_position_noise: float = 0.0
+    """Mover shield: standard deviation (m) of a zero-mean Gaussian error added to each coordinate
+    of every mover position the shield reads, drawn anew each step (from the world's generator),
+    as a tracker's error. ``0``: exact. Simulation only."""
+    mover_shield_velocity_noise: float = 0.0
+    """Mover shield: the same for each velocity component (m/s). ``0``: exact. Simulation only."""
     held_goal_margin: float | None = None
     """Held-goal keep-out (m): each step a driving robot's linear command is capped so that its
     centre stays this margin outside ``goals.tolerance`` of every goal another robot holds, the

@@ -125,6 +125,14 @@ class DelayedMovers:
         return movers._replace(pos=self.pos[slot, arena], vel=self.vel[slot, arena]), age
 
 
+def tracked(movers: MovingDiscs, position_std: float, velocity_std: float, generator: torch.Generator) -> MovingDiscs:
+    """``movers`` with a fresh zero-mean Gaussian error of ``position_std`` (m) on each position
+    coordinate and ``velocity_std`` (m/s) on each velocity component: a tracker's report."""
+    def noisy(x: Tensor, std: float) -> Tensor:
+        return x + std * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype) if std else x
+    return movers._replace(pos=noisy(movers.pos, position_std), vel=noisy(movers.vel, velocity_std))
+
+
 def predicted(movers: MovingDiscs, age: Tensor) -> MovingDiscs:
     """``movers`` reported ``age`` ``[B]`` seconds ago brought forward to now at their velocities
     then: what a shield does with stamped tracks."""
