@@ -59,15 +59,22 @@ def mover_clearance(p: Tensor, radius: float, movers: MovingDiscs, dt: float, kn
     return masked_min(gap, mask.unsqueeze(-2)).amin(-1)
 
 
+def scan_returns(pos: Tensor, yaw: Tensor, ranges: Tensor, angles: Tensor, range_max: float) -> tuple[Tensor, Tensor]:
+    """The world points ``[..., L, 2]`` of the readings ``ranges`` ``[..., L]`` taken at bearings
+    ``angles`` ``[L]`` from heading ``yaw`` ``[...]`` at ``pos`` ``[..., 2]``, and which of them
+    are returns ``[..., L]`` (readings of 0 or at ``range_max`` return nothing)."""
+    bearing = yaw.unsqueeze(-1) + angles
+    points = pos.unsqueeze(-2) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
+    return points, (ranges > 0) & (ranges < range_max - 1e-4)
+
+
 def seen_by_scan(movers: MovingDiscs, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: Tensor,
                  range_max: float) -> Tensor:
     """``[B, R, M]`` whether a return of robot ``r``'s scan ``ranges`` ``[B, R, L]`` (bearings
     ``angles`` ``[L]`` from its heading ``yaw`` ``[B, R]`` at ``pos`` ``[B, R, 2]``) lies within
     ``SEEN_TOLERANCE`` of active mover ``m``'s disc: the movers a tracker on the robot would
     report from this scan."""
-    bearing = yaw.unsqueeze(-1) + angles  # [B, R, L]
-    points = pos.unsqueeze(-2) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
-    returns = (ranges > 0) & (ranges < range_max - 1e-4)
+    points, returns = scan_returns(pos, yaw, ranges, angles, range_max)
     gap = (points.unsqueeze(-2) - movers.pos[:, None, None]).norm(dim=-1) - movers.r[:, None, None]  # [B, R, L, M]
     return ((gap <= SEEN_TOLERANCE) & returns.unsqueeze(-1)).any(-2) & movers.active.unsqueeze(1)
 
@@ -79,9 +86,7 @@ def scan_clearance(p: Tensor, pos: Tensor, yaw: Tensor, ranges: Tensor, angles: 
     heading ``yaw`` ``[N]`` at ``pos`` ``[N, 2]``), held still; readings of 0 or at ``range_max``
     return nothing."""
     N, K, T, _ = p.shape
-    bearing = yaw.unsqueeze(-1) + angles  # [N, L]
-    points = pos.unsqueeze(1) + ranges.unsqueeze(-1) * torch.stack((bearing.cos(), bearing.sin()), -1)
-    seen = (ranges > 0) & (ranges < range_max - 1e-4)
+    points, seen = scan_returns(pos, yaw, ranges, angles, range_max)
     points = torch.where(seen.unsqueeze(-1), points, FAR)  # no return: a point no path comes near
     # Distances computed pair by pair (not through a matrix product): the values of the norm of
     # each difference, without the [N, K * T, L, 2] differences in memory.
