@@ -33,3 +33,17 @@ def test_bench_step_parts_times_the_simulator_parts():
     for part in ("_step", "world.lidar", "backend.integrate", "rewards", "_reset", "spawner.episode"):
         assert float(parts[part]) > 0, out.stdout
     assert lines[-1].startswith("host CPU steal:"), out.stdout
+
+
+def test_bench_lidar_conv_times_both_paths():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_lidar_conv.py"), "--preset", "smoke", "--repeats", "1"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("preset=smoke") and " 2 lidar convolutions" in lines[0], out.stdout
+    rows = {line.split("|")[1].strip(): line.split("|")[2:5] for line in lines[3:5]}
+    assert set(rows) == {"update", "forward"}, out.stdout
+    assert all(float(v) > 0 for r in rows.values() for v in r[:2]), out.stdout
+    assert lines[-1].startswith("host CPU steal:"), out.stdout

@@ -107,6 +107,76 @@ def test_lidar_convolutions_are_circular(bins, channels, padded_input):
     assert torch.allclose(got, ref, atol=1e-5)
 
 
+def _counting_conv2d(monkeypatch):
+    calls, conv2d = [], torch.nn.functional.conv2d
+    monkeypatch.setattr(torch.nn.functional, "conv2d", lambda *a, **k: calls.append(1) or conv2d(*a, **k))
+    return calls
+
+
+@pytest.mark.parametrize(("C", "O", "L", "k", "stride"), [(2, 16, 96, 5, 2), (16, 32, 46, 5, 2), (150, 32, 366, 5, 2), (3, 4, 11, 3, 1)])
+def test_lidar_convolution_trains_as_conv1d(C, O, L, k, stride, monkeypatch):
+    """A float32 CPU pass with gradients takes the channels-last path, and it gives nn.Conv1d's
+    output and gradients (input, weight, bias) up to float32 rounding."""
+    from mrta.models.policy import LidarConv1d
+
+    torch.manual_seed(0)
+    ref, conv = torch.nn.Conv1d(C, O, k, stride=stride), LidarConv1d(C, O, k, stride=stride)
+    conv.load_state_dict(ref.state_dict())
+    calls = _counting_conv2d(monkeypatch)
+    x = torch.randn(7, C, L, requires_grad=True)
+    y_ref, y = ref(x), conv(x)
+    assert calls == [1] and y.shape == y_ref.shape
+    assert torch.allclose(y, y_ref, atol=1e-5, rtol=1e-5)
+    g = torch.randn_like(y)
+    for got, want in zip(torch.autograd.grad(y, [x, conv.weight, conv.bias], g),
+                         torch.autograd.grad(y_ref, [x, ref.weight, ref.bias], g), strict=True):
+        assert got.shape == want.shape
+        assert torch.allclose(got, want, atol=1e-5 * want.abs().max().item(), rtol=1e-5)
+
+
+def test_lidar_convolution_leaves_other_passes_to_conv1d(monkeypatch):
+    """Under autocast, with padding, or switched off, the layer is nn.Conv1d itself; without
+    gradients it takes the channels-last path too."""
+    from mrta.models.policy import LidarConv1d
+
+    calls = _counting_conv2d(monkeypatch)
+    conv = LidarConv1d(2, 4, 5, stride=2)
+    x = torch.randn(3, 2, 20)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        conv(x)
+    LidarConv1d(2, 4, 5, stride=2, padding=2, padding_mode="circular")(x)
+    conv.channels_last = False
+    with torch.no_grad():
+        assert torch.equal(conv(x), torch.nn.functional.conv1d(x, conv.weight, conv.bias, stride=2))
+    assert calls == []
+    conv.channels_last = True
+    with torch.no_grad():
+        assert torch.allclose(conv(x), torch.nn.functional.conv1d(x, conv.weight, conv.bias, stride=2), atol=1e-6)
+    assert calls == [1]
+
+
+def test_encoder_lidar_stack_is_the_same_function_channels_last():
+    """The default encoder's convolutions, pooling and linear layer (channels-last convolutions,
+    each reading the last one's layout) give plain nn.Conv1d's output, with gradients or without."""
+    from mrta.models.policy import PRESETS, Encoder, LidarConv1d, ModelConfig
+
+    shapes = ObservationShapes(history=1, goals=4, robots=4, lidar_bins=90, claimed_flags=True)
+    enc = Encoder(shapes, ModelConfig())
+    assert [m.channels_last for m in enc.lidar if isinstance(m, LidarConv1d)] == [True, True]
+    paper = Encoder(shapes, PRESETS["paper"])
+    assert [m.channels_last for m in paper.lidar if isinstance(m, LidarConv1d)] == [False, False]
+    x = torch.randn(64, 2, 90 + 2 * enc.input_pad)
+    got = enc.lidar(x)
+    with torch.no_grad():
+        grad_free = enc.lidar(x)
+    for m in enc.lidar:
+        if isinstance(m, LidarConv1d):
+            m.channels_last = False
+    with torch.no_grad():
+        ref = enc.lidar(x)
+    assert got.requires_grad and torch.allclose(got, ref, atol=1e-5) and torch.allclose(grad_free, ref, atol=1e-5)
+
+
 @pytest.mark.parametrize(("n_in", "n_out"), [(23, 4), (90, 4), (45, 7), (5, 5)])
 def test_window_max_pool_is_adaptive_max_pool(n_in, n_out):
     from mrta.models.policy import WindowMaxPool1d

@@ -86,6 +86,10 @@ class ModelConfig:
     """Adaptive max-pool of the last conv map to this length before the linear layer (0: none)."""
     lidar_embed: int = 128
     """Lidar embedding width."""
+    lidar_channels_last: bool = True
+    """Run the lidar convolutions channels-last in float32 CPU passes (``LidarConv1d``): faster
+    with few input channels and a pooling after them (this preset), slower where a long history
+    makes the input wide (the paper preset; benchmarks/RESULTS.md). The same function either way."""
     goal_embed: int = 64
     """Embedding width of the robot's own goal features."""
     others_embed: int = 64
@@ -123,6 +127,7 @@ PRESETS: dict[str, ModelConfig] = {
         lidar_kernel=5,
         lidar_pool=0,
         lidar_embed=206,
+        lidar_channels_last=False,
         goal_embed=128,
         others_embed=64,
         trunk=(256,),
@@ -169,6 +174,28 @@ class LidarMaxPool(nn.AdaptiveMaxPool1d):
         if torch.is_grad_enabled() and x.requires_grad:
             return super().forward(x)
         return self.windows(x)
+
+
+class LidarConv1d(nn.Conv1d):
+    """``nn.Conv1d`` (the same parameters and state dict) whose float32 CPU passes can run as a
+    channels-last 2-D convolution (``[N, C, 1, L]``). For the default encoder's shapes (2 and 16
+    input channels, tens of beams, thousands of samples) oneDNN's channels-last kernels are
+    faster than its 1-D ones, in the backward pass most, and the ReLU and max pooling after them
+    read the channels-last output faster too (benchmarks/RESULTS.md). The output is the same
+    function up to float32 rounding, a ``[N, O, L_out]`` tensor with channels-last strides that
+    the next such layer reads without a copy. Other passes (autocast, CUDA, padding) are
+    ``nn.Conv1d``'s own; ``Encoder.for_inference`` (export) keeps plain ``nn.Conv1d`` layers."""
+
+    channels_last: bool = True
+    """Take the channels-last path where it applies (False: always ``nn.Conv1d``'s)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        if (self.channels_last and x.device.type == "cpu" and x.dtype == torch.float32 and self.padding == (0,)
+                and not torch.is_autocast_enabled("cpu")):
+            x2 = x.unsqueeze(2).contiguous(memory_format=torch.channels_last)
+            w2 = self.weight.unsqueeze(2).contiguous(memory_format=torch.channels_last)
+            return nn.functional.conv2d(x2, w2, self.bias, (1, self.stride[0]), 0, (1, self.dilation[0]), self.groups).squeeze(2)
+        return super().forward(x)
 
 
 def wrap_pad(x: Tensor, pad: int) -> Tensor:
@@ -248,7 +275,8 @@ class Encoder(nn.Module):
         channels = 2 * H
         for out in cfg.lidar_channels:
             layer_pad = {"padding": 0} if periodic else {"padding": pad, "padding_mode": "circular"}
-            convs += [nn.Conv1d(channels, out, cfg.lidar_kernel, stride=2, **layer_pad), nn.ReLU()]
+            convs += [LidarConv1d(channels, out, cfg.lidar_kernel, stride=2, **layer_pad), nn.ReLU()]
+            convs[-2].channels_last = cfg.lidar_channels_last
             channels = out
         length = self.pool_input_length = lengths[-1]
         if cfg.lidar_pool:
