@@ -113,17 +113,17 @@ def _counting_conv2d(monkeypatch):
     return calls
 
 
-@pytest.mark.parametrize(("C", "O", "L", "k", "stride"), [(2, 16, 96, 5, 2), (16, 32, 46, 5, 2), (150, 32, 366, 5, 2), (3, 4, 11, 3, 1)])
-def test_lidar_convolution_trains_as_conv1d(C, O, L, k, stride, monkeypatch):
+@pytest.mark.parametrize(("c_in", "c_out", "L", "k", "stride"), [(2, 16, 96, 5, 2), (16, 32, 46, 5, 2), (150, 32, 366, 5, 2), (3, 4, 11, 3, 1)])
+def test_lidar_convolution_trains_as_conv1d(c_in, c_out, L, k, stride, monkeypatch):
     """A float32 CPU pass with gradients takes the channels-last path, and it gives nn.Conv1d's
     output and gradients (input, weight, bias) up to float32 rounding."""
     from mrta.models.policy import LidarConv1d
 
     torch.manual_seed(0)
-    ref, conv = torch.nn.Conv1d(C, O, k, stride=stride), LidarConv1d(C, O, k, stride=stride)
+    ref, conv = torch.nn.Conv1d(c_in, c_out, k, stride=stride), LidarConv1d(c_in, c_out, k, stride=stride)
     conv.load_state_dict(ref.state_dict())
     calls = _counting_conv2d(monkeypatch)
-    x = torch.randn(7, C, L, requires_grad=True)
+    x = torch.randn(7, c_in, L, requires_grad=True)
     y_ref, y = ref(x), conv(x)
     assert calls == [1] and y.shape == y_ref.shape
     assert torch.allclose(y, y_ref, atol=1e-5, rtol=1e-5)

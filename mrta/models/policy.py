@@ -275,8 +275,9 @@ class Encoder(nn.Module):
         channels = 2 * H
         for out in cfg.lidar_channels:
             layer_pad = {"padding": 0} if periodic else {"padding": pad, "padding_mode": "circular"}
-            convs += [LidarConv1d(channels, out, cfg.lidar_kernel, stride=2, **layer_pad), nn.ReLU()]
-            convs[-2].channels_last = cfg.lidar_channels_last
+            conv = LidarConv1d(channels, out, cfg.lidar_kernel, stride=2, **layer_pad)
+            conv.channels_last = cfg.lidar_channels_last
+            convs += [conv, nn.ReLU()]
             channels = out
         length = self.pool_input_length = lengths[-1]
         if cfg.lidar_pool:
