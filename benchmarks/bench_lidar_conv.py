@@ -41,10 +41,9 @@ def main() -> None:
             batch = next(iter(trainer.collector))
             trainer.collector.shutdown()
             start = copy.deepcopy((trainer.model.state_dict(), trainer.optim.state_dict(), trainer.frames))
-            trainer.update(batch.clone())  # warm-up
             times: dict[tuple[str, bool], list[float]] = {}
             meter = StealMeter()
-            for i in range(2 * a.repeats):
+            for i in range(-2, 2 * a.repeats):  # the first two (one per path) warm up, untimed
                 channels_last = i % 4 in (0, 3)  # ABBA order
                 for m in convs:
                     m.channels_last = channels_last
@@ -53,13 +52,19 @@ def main() -> None:
                 trainer.frames = copy.deepcopy(start[2])  # H-frame stacks: the batch follows the same tail
                 t = time.perf_counter()
                 trainer.update(batch.clone())
-                times.setdefault(("update", channels_last), []).append(time.perf_counter() - t)
-                if trainer.frames is not None:
+                update_s = time.perf_counter() - t
+                forward_s = None
+                if trainer.frames is None:
+                    with torch.no_grad():
+                        t = time.perf_counter()
+                        trainer.model(batch.clone())
+                        forward_s = time.perf_counter() - t
+                if i < 0:
+                    meter = StealMeter()
                     continue
-                with torch.no_grad():
-                    t = time.perf_counter()
-                    trainer.model(batch.clone())
-                    times.setdefault(("forward", channels_last), []).append(time.perf_counter() - t)
+                times.setdefault(("update", channels_last), []).append(update_s)
+                if forward_s is not None:
+                    times.setdefault(("forward", channels_last), []).append(forward_s)
             steal = meter.fraction()
     print(f"preset={a.preset} {' '.join(a.overrides)}: {len(convs)} lidar convolutions, "
           f"{batch.numel():,} env-steps per batch, median of {a.repeats} runs per path, alternating")
