@@ -4,8 +4,8 @@ channels-last 2-D convolution against ``nn.Conv1d``'s own, alternating on the sa
 Times the real Trainer's PPO update on one collected batch (the same batch and starting weights
 for every run) and the policy's forward pass on that batch's observations without gradients
 (what collection runs; with single-frame observations only), each ``--repeats`` times per path,
-alternating. One process, because on
-a 2-core VM fresh processes differ by more than the paths do (benchmarks/RESULTS.md).
+alternating. One process, because on a 2-core VM fresh processes differ by more than the paths
+do (benchmarks/RESULTS.md).
 
     python benchmarks/bench_lidar_conv.py --preset default --repeats 8 [key=value ...]
 """
@@ -42,7 +42,6 @@ def main() -> None:
             trainer.collector.shutdown()
             start = copy.deepcopy((trainer.model.state_dict(), trainer.optim.state_dict(), trainer.frames))
             times: dict[tuple[str, bool], list[float]] = {}
-            meter = StealMeter()
             for i in range(-2, 2 * a.repeats):  # the first two (one per path) warm up, untimed
                 channels_last = i % 4 in (0, 3)  # ABBA order
                 for m in convs:
@@ -60,7 +59,7 @@ def main() -> None:
                         trainer.model(batch.clone())
                         forward_s = time.perf_counter() - t
                 if i < 0:
-                    meter = StealMeter()
+                    meter = StealMeter()  # steal over the timed runs only
                     continue
                 times.setdefault(("update", channels_last), []).append(update_s)
                 if forward_s is not None:
