@@ -48,12 +48,12 @@ def main() -> None:
     p.add_argument("--calls", type=int, default=2000)
     a = p.parse_args()
     torch.set_num_threads(1)
-    set_composite_lp_aggregate(False).set()
     print("| preset | parameters | torchrl policy (TensorDict) | RobotActor (eager) | TorchScript | "
           "ONNX as trained, 1 thread | ONNX, 1 thread | ONNX, 2 threads |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for preset, (scenario, overrides) in CASES.items():
-        print(time_preset(preset, scenario, overrides, a.calls))
+    with set_composite_lp_aggregate(False):  # per-head log-probs, as the trainer's policy runs
+        for preset, (scenario, overrides) in CASES.items():
+            print(time_preset(preset, scenario, overrides, a.calls))
 
 
 def time_preset(preset: str, scenario: str, overrides: dict, calls: int) -> str:

@@ -12,9 +12,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from mrta.config import ConfigError, cli_args
+from mrta.config import ConfigError, cli_args, parse_overrides
 from mrta.eval.cli import main as eval_main
-from mrta.train.config import parse_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 MARK = ".mrta-demo"

@@ -8,8 +8,7 @@ paper's Fig. 4/5), ``success_rate.png`` (with curriculum stage boundaries) and
 import sys
 from pathlib import Path
 
-from mrta.config import ConfigError, cli_args
-from mrta.train.config import parse_overrides
+from mrta.config import ConfigError, cli_args, parse_overrides
 
 
 def main(argv: list[str] | None = None) -> int:

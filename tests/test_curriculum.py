@@ -29,6 +29,7 @@ def outcomes(success, stage=0, collision=None):
         stage_id=torch.full((n,), stage), success=success,
         collision=torch.zeros(n, dtype=torch.bool) if collision is None else torch.tensor(collision),
         timeout=~success, goal_rate=success.float(), mean_reward=success.float() * 100,
+        cause=torch.zeros(n, 2, dtype=torch.long),
     )
 
 

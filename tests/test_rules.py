@@ -3,7 +3,8 @@ hand-made states."""
 
 import torch
 
-from mrta.envs.rules import claim_goals, episode_end, goal_fraction, record_collisions
+from mrta.envs.rules import claim_goals, episode_end, goal_fraction, record_collisions, relayout
+from mrta.envs.scenario_sections import Goals as GoalsSpec
 from mrta.envs.state import Episode, Goals, Robots
 
 T, F = True, False
@@ -97,3 +98,17 @@ def test_goal_fraction_counts_robots_holding_a_goal_over_the_active_goals():
     claimed = torch.tensor([[-1, 0, 2, -1], [1, 0, 2, 3], [-1, -1, -1, -1]])
     goals = torch.tensor([3, 4, 0])
     assert torch.allclose(goal_fraction(claimed, goals), torch.tensor([2 / 3, 1.0, 0.0]))
+
+
+def test_a_new_layout_by_the_resample_rule_and_always_on_a_first_or_new_stage_episode():
+    # arenas: on layout for 1 episode after a success; 4 episodes after a failure; no layout
+    # yet; a stage change
+    ep = episode(B=4)
+    ep.since_layout = torch.tensor([1, 4, 0, 0])
+    ep.last_success = torch.tensor([T, F, F, F])
+    ep.has_layout = torch.tensor([T, T, F, T])
+    ep.stage_id = torch.tensor([0, 0, 0, 1])
+    for rule, new in [("on_success", [T, F, T, T]), ("every_n_episodes", [F, T, T, T]), ("every_episode", [T, T, T, T])]:
+        got = relayout(GoalsSpec(resample=rule, resample_every=5), ep, stage_id=0)
+        assert got.new.tolist() == new, rule
+        assert got.since_layout.tolist() == [0 if n else k + 1 for n, k in zip(new, [1, 4, 0, 0], strict=True)], rule

@@ -15,12 +15,14 @@ def test_every_world_name_is_a_field_of_the_state():
         assert getattr(w, name).shape[0] == 3
 
 
-def test_a_field_of_another_shape_or_dtype_is_refused():
+def test_a_field_of_another_shape_dtype_or_device_is_refused():
     w = make_env("full", num_envs=2).world
-    with pytest.raises(ValueError, match=r"World.box_half: .*\(2, 6\), expected .*\(2, 6, 2\)"):
+    with pytest.raises(ValueError, match=r"World.box_half: .*\(2, 6\) on cpu, expected .*\(2, 6, 2\) on cpu"):
         w.box_half = torch.zeros(2, 6)  # box_yaw's shape: a swapped argument
     with pytest.raises(ValueError, match="World.robot_active: torch.float32"):
         w.robot_active = torch.zeros(2, 4)
+    with pytest.raises(ValueError, match="World.robot_pos: .* on meta, expected .* on cpu"):
+        w.robot_pos = torch.zeros_like(w.robot_pos, device="meta")
     w.robot_pos = w.robot_pos + 0.1  # the same shape and dtype: fine
     with pytest.raises(AttributeError, match="no attribute 'robot_speed'"):
         w.robot_speed  # noqa: B018

@@ -8,6 +8,7 @@ import torch
 from tensordict import TensorDictBase
 
 from mrta.collectors.factory import EPISODE_REWARD
+from mrta.envs.physics import CONTACT_CAUSES
 from mrta.envs.rules import goal_fraction
 
 
@@ -28,6 +29,8 @@ class EpisodeOutcomes:
     """Fraction of the episode's goals that robots claimed."""
     mean_reward: torch.Tensor
     """Return per robot, averaged over the episode's robots."""
+    cause: torch.Tensor
+    """``[n, R]`` what each robot first hit (a ``CONTACT_CAUSES`` code; 0: nothing, or no robot)."""
 
     def __len__(self) -> int:
         return int(self.stage_id.numel())
@@ -42,6 +45,12 @@ class EpisodeOutcomes:
             "mean_reward": self.mean_reward,
         }[name]
         return value.float()
+
+    def collision_by_cause(self) -> dict[str, torch.Tensor]:
+        """Per kind of thing hit (``CONTACT_CAUSES[1:]``), the episodes in which some robot's first
+        hit was one (0/1 floats, averaged into rates of episodes like ``collision_rate``; the
+        evaluation report's ``collisions_by_cause`` counts robots instead)."""
+        return {name: (self.cause == code).any(-1).float() for code, name in enumerate(CONTACT_CAUSES) if code}
 
     def select(self, mask: torch.Tensor) -> EpisodeOutcomes:
         return EpisodeOutcomes(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
@@ -64,4 +73,5 @@ class EpisodeOutcomes:
             timeout=nxt["truncated"].squeeze(-1)[done],
             goal_rate=goal_fraction(claimed_goal, goals).float(),
             mean_reward=mean_reward,
+            cause=agents["episode_collision_cause"].squeeze(-1),
         )

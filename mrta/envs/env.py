@@ -171,8 +171,9 @@ class MultiRobotEnv(EnvBase):
         """World state for evaluation and pictures (copies, ``[B, ...]``): robot poses and the
         commands actually applied, goals and their owners, obstacles. Not an observation: no
         policy should read it."""
-        state = self.world.state.clone()
-        out = {n: getattr(getattr(state, group), field) for n, (group, field) in STATE_FIELDS.items() if n in SNAPSHOT}
+        state = self.world.state
+        out = {n: getattr(getattr(state, group), field).clone() for n, (group, field) in STATE_FIELDS.items()
+               if n in SNAPSHOT}
         out["robot_radius"] = torch.tensor(self.spec.robots.radius)
         return out
 

@@ -1,5 +1,5 @@
 """The episode rules as functions of state and events: who claims which goal, what the episode
-remembers of its collisions, and when it ends. Pure functions of the arena state's groups
+remembers of its collisions, when it ends, and when the next one gets a new layout. Pure functions of the arena state's groups
 (``mrta.envs.state``: ``[B, R]`` robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's
 events; ``World.step`` applies them after its backend has moved everything."""
 
@@ -10,6 +10,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
+from mrta.envs.scenario_sections import Goals as GoalsSpec
 from mrta.envs.state import Episode, Goals, Robots
 
 
@@ -88,6 +89,29 @@ def record_collisions(robots: Robots, episode: Episode, collided: Tensor, cause:
     (``[B, R]``, a ``physics.CONTACT_CAUSES`` code): a robot's first cause is kept."""
     return CollisionRecord(episode.collision | collided.any(-1),
                            torch.where((robots.cause == 0) & collided, cause, robots.cause))
+
+
+class Relayout(NamedTuple):
+    new: Tensor
+    """``[N]`` bool: the arena draws a new layout of goals and obstacles."""
+    since_layout: Tensor
+    """``[N]`` episodes since the arena's layout was drawn (0 where ``new``)."""
+
+
+def relayout(spec: GoalsSpec, episode: Episode, stage_id: int) -> Relayout:
+    """Which arenas draw a new layout for the episode they start (``goals.resample``): every
+    episode, after a success (``on_success``) or after ``resample_every`` episodes on one, and
+    always for an arena's first episode and its first of a new stage. ``episode`` is the
+    ``[N]`` clock of those arenas as their last episode left it; ``stage_id`` the new one's stage."""
+    done_eps = episode.since_layout + 1
+    if spec.resample == "every_episode":
+        new = torch.ones_like(episode.has_layout)
+    elif spec.resample == "on_success":
+        new = episode.last_success
+    else:
+        new = done_eps >= spec.resample_every
+    new = new | (episode.stage_id != stage_id) | ~episode.has_layout
+    return Relayout(new, torch.where(new, 0, done_eps))
 
 
 def goal_fraction(claimed_goal: Tensor, goals: Tensor) -> Tensor:

@@ -68,8 +68,9 @@ class World:
             return object.__setattr__(self, name, value)
         group = getattr(self.state, field[0])
         old = getattr(group, field[1])
-        if value.shape != old.shape or value.dtype != old.dtype:
-            raise ValueError(f"World.{name}: {value.dtype} {tuple(value.shape)}, expected {old.dtype} {tuple(old.shape)}")
+        if value.shape != old.shape or value.dtype != old.dtype or value.device != old.device:
+            raise ValueError(f"World.{name}: {value.dtype} {tuple(value.shape)} on {value.device}, expected "
+                             f"{old.dtype} {tuple(old.shape)} on {old.device}")
         setattr(group, field[1], value)
 
     def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device | str = "cpu") -> None:
@@ -113,24 +114,14 @@ class World:
 
     def _reset_stage(self, idx: Tensor, stage_id: int, st: ScenarioSpec) -> None:
         """New episodes of stage ``stage_id`` (parameters ``st``) in the environments ``idx``."""
-        new_stage = self.stage_id[idx] != stage_id
+        layout = rules.relayout(st.goals, self.state.episode[idx], stage_id)
         self.arena_size[idx] = st.arena.size
         self.t_max[idx] = st.episode.t_max
         self.end_episode[idx] = st.episode.collision_rule == "end_episode"
         self.tolerance[idx] = st.goals.tolerance
         self.stage_id[idx] = stage_id
-
-        done_eps = self.episodes_since_layout[idx] + 1
-        policy = st.goals.resample
-        if policy == "every_episode":
-            relayout = torch.ones_like(new_stage)
-        elif policy == "on_success":
-            relayout = self.last_success[idx]
-        else:
-            relayout = done_eps >= st.goals.resample_every
-        relayout = relayout | new_stage | ~self.has_layout[idx]
-        self.episodes_since_layout[idx] = torch.where(relayout, 0, done_eps)
-        self.spawner.spawn(idx, idx[relayout], st)
+        self.episodes_since_layout[idx] = layout.since_layout
+        self.spawner.spawn(idx, idx[layout.new], st)
         self.has_layout[idx] = True
         self.time[idx] = 0.0
         self.last_success[idx] = False

@@ -27,6 +27,7 @@ from mrta.config import (
     cli_args,
     merge,
     nest,
+    parse_overrides,
     print_result,
     sigterm_as_interrupt,
     to_dict,
@@ -34,7 +35,6 @@ from mrta.config import (
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
 from mrta.host import StealMeter
-from mrta.train.config import parse_overrides
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class EvalConfig:
     """Scenario overrides (configs/scenarios keys) on top of the checkpoint's and the stage's,
     e.g. overrides.robots.stop_distance=0.05 or overrides.lidar.noise_std=0.01."""
     backend: Literal["torch", "pymunk"] = "torch"
-    """Simulator: torch (batched, kinematic) or pymunk (contact physics; CPU, ~10^2 env-steps/s)."""
+    """Simulator: torch (batched, kinematic) or pymunk (contact physics; CPU only, far slower: benchmarks/RESULTS.md)."""
     sim_to_sim: bool = False
     """Also run the same episodes (policy, seed) on the other backend; report.json then holds both
     backends' rates and the success gap under sim_to_sim."""
@@ -161,7 +161,7 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
     overrides: dict[str, Any] = {}
     policy = None
     if cfg.policy == "checkpoint":
-        from mrta.train.evaluate import load_policy
+        from mrta.train.checkpoint import load_policy
 
         policy, train_cfg, shapes = load_policy(cfg.checkpoint)
         overrides = dict(train_cfg.env.overrides)

@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mrta.config import ConfigError, cli_args, print_result
-from mrta.train.config import parse_overrides
+from mrta.config import ConfigError, cli_args, parse_overrides, print_result
 
 
 def read_episodes(run: str | Path) -> list[dict[str, Any]]:

@@ -25,7 +25,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
-from mrta.config import ConfigError, build, cli_args
+from mrta.config import ConfigError, build, cli_args, parse_overrides
 from mrta.deploy.runner import (
     ACTOR_INPUTS as INPUT_NAMES,  # the input names: one definition, the runner's
 )
@@ -124,7 +124,7 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy was
     trained for as ``mrta.scenario`` metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
     from mrta.envs import load_scenario
-    from mrta.train.evaluate import load_model
+    from mrta.train.checkpoint import load_model
 
     out = Path(out)
     model, cfg, _ = load_model(checkpoint)
@@ -162,8 +162,6 @@ def add_metadata(path: Path, entries: dict[str, str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mrta.train.config import parse_overrides
-
     args = cli_args(argv, __doc__)
     if args is None:
         return 0

@@ -18,8 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mrta.config import ConfigError, build, cli_args, print_result, to_dict
-from mrta.train.config import parse_overrides
+from mrta.config import ConfigError, build, cli_args, parse_overrides, print_result, to_dict
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 Writes go to a temporary file in the same directory, are flushed and fsynced, then renamed
 over the target (``os.replace`` is atomic on POSIX): a reader sees the old file or the new one,
 never half of one. Loading uses ``torch.load(weights_only=True)``, which accepts tensors and
-plain containers only.
+plain containers only. ``load_model`` and ``load_policy`` rebuild the network a checkpoint
+holds from its stored configuration.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from typing import Any
 
 import torch
 
-from mrta.config import ConfigError, first_line
+from mrta.config import ConfigError, build, first_line
+from mrta.models import ObservationShapes, make_actor_critic
+from mrta.train.config import TrainConfig
 
 _PERIODIC = re.compile(r"^ckpt_(\d{12})\.pt$")
 
@@ -92,6 +95,27 @@ def restore(module: torch.nn.Module, weights: dict[str, Any], path: str | Path) 
         raise CheckpointError(f"checkpoint {path}: its network does not match this configuration "
                               f"(another model.preset or observation size?): {detail[:300]}") from None
 
+
+
+def load_model(checkpoint: str | Path):
+    """The actor-critic (in eval mode), training config and observation shapes stored in a
+    checkpoint; ``CheckpointError`` for a file that is not one."""
+    state = load(checkpoint)
+    try:
+        cfg = build(TrainConfig, state["config"])
+        shapes = ObservationShapes(**state["observation_shapes"])
+    except (ConfigError, TypeError) as e:
+        raise CheckpointError(f"checkpoint {checkpoint}: its stored configuration is not valid here ({e})") from None
+    model = make_actor_critic(shapes, preset=cfg.model.preset, memory=cfg.model.memory, critic=cfg.model.critic,
+                              goals=cfg.model.goals)
+    restore(model, state["model"], checkpoint)
+    return model.eval(), cfg, shapes
+
+
+def load_policy(checkpoint: str | Path):
+    """The policy operator, training config and observation shapes stored in a checkpoint."""
+    model, cfg, shapes = load_model(checkpoint)
+    return model.get_policy_operator(), cfg, shapes
 
 class CheckpointManager:
     """Periodic checkpoints ``ckpt_<frames>.pt`` (the last ``keep_last``), ``last.pt`` and ``best.pt``."""

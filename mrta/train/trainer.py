@@ -32,7 +32,7 @@ from mrta.collectors.factory import EPISODE_REWARD
 from mrta.collectors.ray import WorkerDied
 from mrta.config import ConfigError, first_line, merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
-from mrta.envs import CONTACT_CAUSES, load_scenario, make_env
+from mrta.envs import load_scenario, make_env
 from mrta.host import StealMeter
 from mrta.models import ObservationShapes, make_actor_critic
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE
@@ -81,11 +81,8 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
         out["episodes"] = n
         for name in ("success_rate", "collision_rate", "timeout_rate"):
             out[name] = float(outcomes.measure(name).mean())
-        # per cause, a rate of episodes like collision_rate (some robot's first hit was it), not
-        # the evaluation report's count of robots (collisions_by_cause)
-        cause = nxt["agents", "episode_collision_cause"].squeeze(-1)[done]  # [n, R] what each robot first hit
-        for code, name in enumerate(CONTACT_CAUSES[1:], start=1):
-            out[f"collision_rate/{name}"] = float((cause == code).any(-1).float().mean())
+        for name, hit in outcomes.collision_by_cause().items():
+            out[f"collision_rate/{name}"] = float(hit.mean())
         ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
         used = active_slot[done]
         out["episode_reward"] = float(ep_reward[used].mean()) if used.any() else 0.0
@@ -452,11 +449,11 @@ class Trainer:
         target task (``env.scenario`` with ``env.overrides``, new goals every episode), through
         the evaluation harness; ``eval/*`` metrics."""
         from mrta.eval.metrics import summarize
-        from mrta.eval.runner import run_episodes
+        from mrta.eval.runner import PROTOCOLS, run_episodes
 
         v = self.cfg.eval
         if self._validation_env is None:
-            over = merge(self.env_overrides, {"goals": {"resample": "every_episode"}})
+            over = merge(self.env_overrides, PROTOCOLS["independent"])
             over = merge(over, {"sim": {"compile": self.cfg.env.compile}})
             self._validation_env = make_env(self.cfg.env.scenario, num_envs=v.num_envs, device=self.cfg.device, **over)
         # a float32 copy: the policy judged is the one scripts/eval.py and the exported actor run
