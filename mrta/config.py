@@ -192,9 +192,9 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
 
 
 def parse_overrides(args: list[str]) -> dict[str, Any]:
+    """``["a.b=1", "c=x"]`` to ``{"a.b": 1, "c": "x"}``; values are YAML scalars or lists."""
     import yaml
 
-    """``["a.b=1", "c=x"]`` to ``{"a.b": 1, "c": "x"}``; values are YAML scalars or lists."""
     out: dict[str, Any] = {}
     for arg in args:
         key, eq, raw = arg.partition("=")

@@ -10,13 +10,24 @@ as one); a directory at ``out`` that a demo did not write is left alone (exit 2)
 
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from mrta.config import ConfigError, cli_args, parse_overrides
+from mrta.config import ConfigError, build, cli_args, parse_overrides
 from mrta.eval.cli import main as eval_main
 
 ROOT = Path(__file__).resolve().parents[1]
 MARK = ".mrta-demo"
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    out: str = "demo"
+    """Directory for the report and pictures (replaced on the next demo run)."""
+    episodes: int = 100
+    """Full-task episodes."""
+    seed: int = 12345
+    """Seeds the layouts (12345: the comparison set of docs/results.md)."""
 
 
 def main(argv=None) -> int:
@@ -24,11 +35,8 @@ def main(argv=None) -> int:
     if args is None:
         return 0
     try:
-        opts = {"out": "demo", "episodes": 100, "seed": 12345, **parse_overrides(args)}
-        unknown = sorted(set(opts) - {"out", "episodes", "seed"})
-        if unknown:
-            raise ConfigError(f"unknown key {unknown[0]!r} (allowed: ['episodes', 'out', 'seed'])")
-        out = Path(str(opts["out"]))
+        cfg = build(DemoConfig, parse_overrides(args))
+        out = Path(cfg.out)
         if out.exists() and not (out / MARK).is_file():
             raise ConfigError(f"out={out} exists and was not written by a demo: choose another out=")
     except ConfigError as e:
@@ -39,8 +47,8 @@ def main(argv=None) -> int:
     if out.exists():
         print(f"replacing the previous demo output in {out}/")
         out.replace(previous)  # put back if this run fails
-    code = eval_main([f"checkpoint={ROOT / 'pretrained' / 'mrta_full_task.pt'}", f"episodes={opts['episodes']}",
-                      f"seed={opts['seed']}", f"out={out}", "plot_episodes=1", "gif_episodes=1", "progress_bar=false"])
+    code = eval_main([f"checkpoint={ROOT / 'pretrained' / 'mrta_full_task.pt'}", f"episodes={cfg.episodes}",
+                      f"seed={cfg.seed}", f"out={out}", "plot_episodes=1", "gif_episodes=1", "progress_bar=false"])
     if code != 0:
         shutil.rmtree(out, ignore_errors=True)
         if previous.exists():
@@ -49,7 +57,7 @@ def main(argv=None) -> int:
     (out / MARK).write_text("written by scripts/demo.py; the next demo run replaces this directory\n")
     shutil.rmtree(previous, ignore_errors=True)
     files = sorted(p.name for p in out.iterdir() if p.name != MARK)
-    print(f"demo: {opts['episodes']} full-task episodes (seed {opts['seed']}) of pretrained/mrta_full_task.pt; "
+    print(f"demo: {cfg.episodes} full-task episodes (seed {cfg.seed}) of pretrained/mrta_full_task.pt; "
           f"files in {out}/: {', '.join(files)}")
     return 0
 

@@ -6,9 +6,18 @@ paper's Fig. 4/5), ``success_rate.png`` (with curriculum stage boundaries) and
 """
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-from mrta.config import ConfigError, cli_args, parse_overrides
+from mrta.config import ConfigError, build, cli_args, parse_overrides
+
+
+@dataclass(frozen=True)
+class PlotConfig:
+    run: str
+    """The run directory (runs/NAME), whose logs/ are plotted."""
+    out: str = ""
+    """Directory for the PNGs (empty: runs/NAME/plots)."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,16 +25,11 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         return 0
     try:
-        kv = parse_overrides(args)
-        unknown = sorted(set(kv) - {"run", "out"})
-        if unknown:
-            raise ConfigError(f"unknown argument {unknown[0]!r} (allowed: run, out)")
-        if "run" not in kv:
-            raise ConfigError("run=runs/NAME is required")
-        run = Path(str(kv["run"]))
+        cfg = build(PlotConfig, parse_overrides(args))
+        run = Path(cfg.run)
         from mrta.eval.pictures import plot_run
 
-        written = plot_run(run, Path(str(kv.get("out", run / "plots"))))
+        written = plot_run(run, Path(cfg.out) if cfg.out else run / "plots")
     except (ConfigError, FileNotFoundError) as e:
         print(f"plot: error: {e}", file=sys.stderr)
         return 2

@@ -345,6 +345,11 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"]) == 2  # episode 3 only in a
     assert "different episodes" in capsys.readouterr().err
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
+    capsys.readouterr()
+    for args, message in ((["a=x"], "missing key 'b'"), (["a=x", "b=y", "c=z"], "unknown key 'c'")):
+        assert compare_main(args) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1
 
 
 def test_compare_ends_quietly_when_its_reader_closes_stdout(tmp_path):

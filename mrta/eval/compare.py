@@ -15,12 +15,21 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mrta.config import ConfigError, cli_args, parse_overrides, print_result
+from mrta.config import ConfigError, build, cli_args, parse_overrides, print_result
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    a: str
+    """An evaluation directory (its episodes.jsonl) or a .jsonl file."""
+    b: str
+    """The other one, on the same seed and episodes; differences and ratios are a against b."""
 
 
 def read_episodes(run: str | Path) -> list[dict[str, Any]]:
@@ -100,15 +109,12 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         return 0
     try:
-        flat = parse_overrides(args)
-        unknown = sorted(set(flat) - {"a", "b"})
-        if unknown or not {"a", "b"} <= set(flat):
-            raise ConfigError(f"usage: compare a=DIR b=DIR (got {sorted(flat)})")
-        result = paired(read_episodes(flat["a"]), read_episodes(flat["b"]))
+        cfg = build(CompareConfig, parse_overrides(args))
+        result = paired(read_episodes(cfg.a), read_episodes(cfg.b))
     except ConfigError as e:
         print(f"compare: error: {e}", file=sys.stderr)
         return 2
-    return print_result(json.dumps({"a": str(flat["a"]), "b": str(flat["b"]), **result}, indent=2))
+    return print_result(json.dumps({"a": cfg.a, "b": cfg.b, **result}, indent=2))
 
 
 if __name__ == "__main__":
