@@ -35,7 +35,10 @@ def main(argv=None) -> int:
     if args is None:
         return 0
     try:
-        cfg = build(DemoConfig, parse_overrides(args))
+        opts = parse_overrides(args)
+        if "out" in opts:
+            opts["out"] = str(opts["out"])  # a path YAML reads as a number or a date
+        cfg = build(DemoConfig, opts)
         out = Path(cfg.out)
         if out.exists() and not (out / MARK).is_file():
             raise ConfigError(f"out={out} exists and was not written by a demo: choose another out=")

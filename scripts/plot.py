@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         return 0
     try:
-        cfg = build(PlotConfig, parse_overrides(args))
+        cfg = build(PlotConfig, {k: str(v) for k, v in parse_overrides(args).items()})  # paths, whatever YAML reads
         run = Path(cfg.run)
         from mrta.eval.pictures import plot_run
 

@@ -1,7 +1,8 @@
 """The episode rules as functions of state and events: who claims which goal, what the episode
-remembers of its collisions, when it ends, and when the next one gets a new layout. Pure functions of the arena state's groups
-(``mrta.envs.state``: ``[B, R]`` robots, ``[B, G]`` goals, ``[B]`` episode clock) and a step's
-events; ``World.step`` applies them after its backend has moved everything."""
+remembers of its collisions, when it ends, and when the next one gets a new layout. Pure
+functions of the arena state's groups (``mrta.envs.state``: ``[B, R]`` robots, ``[B, G]``
+goals, ``[B]`` episode clock) and a step's events; ``World.step`` applies them after its backend has moved everything, ``World.reset``
+asks ``relayout`` which arenas draw a new layout."""
 
 from __future__ import annotations
 

@@ -54,7 +54,7 @@ class World:
     """State and rules of ``B`` independent arenas; motion, contacts and lidar come from its
     ``backend`` (``sim.backend``: ``mrta.envs.backends``). The state is one ``ArenaState``
     (``self.state``); ``self.robot_pos`` and the other ``STATE_FIELDS`` name its fields, and
-    assigning one of another shape or dtype raises ``ValueError``."""
+    assigning one of another shape, dtype or device raises ``ValueError``."""
 
     def __getattr__(self, name: str):  # only for names not found otherwise: the state's fields
         field = STATE_FIELDS.get(name)

@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     if args is None:
         return 0
     try:
-        cfg = build(CompareConfig, parse_overrides(args))
+        cfg = build(CompareConfig, {k: str(v) for k, v in parse_overrides(args).items()})  # paths, whatever YAML reads
         result = paired(read_episodes(cfg.a), read_episodes(cfg.b))
     except ConfigError as e:
         print(f"compare: error: {e}", file=sys.stderr)

@@ -20,8 +20,6 @@ from typing import Any
 import torch
 
 from mrta.config import ConfigError, build, first_line
-from mrta.models import ObservationShapes, make_actor_critic
-from mrta.train.config import TrainConfig
 
 _PERIODIC = re.compile(r"^ckpt_(\d{12})\.pt$")
 
@@ -96,10 +94,13 @@ def restore(module: torch.nn.Module, weights: dict[str, Any], path: str | Path) 
                               f"(another model.preset or observation size?): {detail[:300]}") from None
 
 
-
 def load_model(checkpoint: str | Path):
     """The actor-critic (in eval mode), training config and observation shapes stored in a
     checkpoint; ``CheckpointError`` for a file that is not one."""
+    # imported here: saving, loading and locking files need neither torchrl nor the model
+    from mrta.models import ObservationShapes, make_actor_critic
+    from mrta.train.config import TrainConfig
+
     state = load(checkpoint)
     try:
         cfg = build(TrainConfig, state["config"])
@@ -116,6 +117,7 @@ def load_policy(checkpoint: str | Path):
     """The policy operator, training config and observation shapes stored in a checkpoint."""
     model, cfg, shapes = load_model(checkpoint)
     return model.get_policy_operator(), cfg, shapes
+
 
 class CheckpointManager:
     """Periodic checkpoints ``ckpt_<frames>.pt`` (the last ``keep_last``), ``last.pt`` and ``best.pt``."""
