@@ -22,8 +22,8 @@ import time
 
 import torch
 from tensordict import TensorDictBase
+from trainer_config import bench_config
 
-from mrta.train.config import load_train_config
 from mrta.train.trainer import Trainer, prepare_run_dir
 
 
@@ -42,8 +42,7 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="training config key=value (preset=paper ...)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = load_train_config([f"runs_dir={tmp}", "exp_name=bench", "logger.backend=none",
-                                 "logger.progress_bar=false", "env.compile=false", *args.overrides])
+        cfg = bench_config(tmp, "env.compile=false", *args.overrides)
         tr = Trainer(cfg, prepare_run_dir(cfg)[0])
         setup_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # model, envs, libraries
         batch_bytes, agent_steps, seconds = 0, 0, 0.0

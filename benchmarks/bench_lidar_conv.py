@@ -19,10 +19,10 @@ import tempfile
 import time
 
 import torch
+from trainer_config import bench_config
 
 from mrta.host import StealMeter, describe
 from mrta.models.policy import LidarConv1d
-from mrta.train.config import load_train_config
 from mrta.train.trainer import Trainer, prepare_run_dir
 
 
@@ -33,8 +33,7 @@ def main() -> None:
     p.add_argument("overrides", nargs="*", help="key=value training overrides")
     a = p.parse_args()
     with tempfile.TemporaryDirectory() as runs:
-        cfg = load_train_config([f"preset={a.preset}", "exp_name=bench", f"runs_dir={runs}", "logger.backend=none",
-                                 "logger.progress_bar=false", "eval.every_frames=0", *a.overrides])
+        cfg = bench_config(runs, f"preset={a.preset}", "eval.every_frames=0", *a.overrides)
         trainer = Trainer(cfg, prepare_run_dir(cfg)[0])
         convs = [m for m in trainer.model.modules() if isinstance(m, LidarConv1d)]
         with trainer.streams:

@@ -16,8 +16,9 @@ import statistics
 import tempfile
 import time
 
+from trainer_config import bench_config
+
 from mrta.host import describe
-from mrta.train.config import load_train_config
 from mrta.train.trainer import Trainer, prepare_run_dir
 
 
@@ -28,12 +29,9 @@ def main() -> None:
     p.add_argument("overrides", nargs="*", help="key=value training overrides")
     a = p.parse_args()
     with tempfile.TemporaryDirectory() as runs:
-        cfg = load_train_config([f"preset={a.preset}", "exp_name=bench", f"runs_dir={runs}", "logger.backend=none",
-                                 "logger.progress_bar=false", *a.overrides])
-        fpb = cfg.collector.frames_per_batch
-        cfg = load_train_config([f"preset={a.preset}", "exp_name=bench", f"runs_dir={runs}", "logger.backend=none",
-                                 "logger.progress_bar=false", f"collector.total_frames={fpb * a.iterations}",
-                                 f"checkpoint.every_frames={fpb * a.iterations}", *a.overrides])
+        fpb = bench_config(runs, f"preset={a.preset}", *a.overrides).collector.frames_per_batch
+        cfg = bench_config(runs, f"preset={a.preset}", f"collector.total_frames={fpb * a.iterations}",
+                           f"checkpoint.every_frames={fpb * a.iterations}", *a.overrides)
         run_dir, _ = prepare_run_dir(cfg)
         marks: list[tuple[float, int, int, float, float, float | None]] = []
         trainer = Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: marks.append(
