@@ -19,6 +19,7 @@ from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
 from mrta.envs.shield import DelayedMovers, candidates, predicted, seen_by_scan, shield, tracked
 from mrta.envs.sim import World
+from mrta.envs.tracker import ScanTracker
 
 
 class SafetyLayers:
@@ -38,6 +39,11 @@ class SafetyLayers:
         """The movers the shield reads, ``robots.mover_shield_delay`` old (None: the current ones)."""
         self.scan_angles = beam_angles(spec.lidar.beams, device=device).view(spec.lidar_bins, -1).mean(-1)
         """Bearings of the observed (pooled) lidar readings in the robot frame, ``[bins]``."""
+        self.tracker = None if r.mover_shield is None or r.mover_shield_tracks != "scan" else ScanTracker(
+            num_envs, r.slots, radius=spec.moving_obstacles.radius, angles=self.scan_angles,
+            range_max=spec.lidar.range_max, dt=spec.episode.control_period)
+        """Each robot's tracks from its own scans (``robots.mover_shield_tracks: scan``; None: the
+        simulator's movers)."""
         self.any = any(x is not None for x in (r.stall_recovery, r.held_goal_margin, r.mover_shield, r.stop_distance))
         """Whether any layer is on (off: ``__call__`` returns the commands as they are)."""
 
@@ -47,6 +53,8 @@ class SafetyLayers:
             self.recovery.reset(idx, robot_pos)
         if self.delayed is not None:
             self.delayed.reset(idx)
+        if self.tracker is not None:
+            self.tracker.reset(idx)
 
     def __call__(self, v: Tensor, omega: Tensor, w: World, observer: Observer) -> tuple[Tensor, Tensor]:
         """The ``[B, R]`` linear and angular commands the robots execute instead of ``v``, ``omega``,
@@ -61,7 +69,12 @@ class SafetyLayers:
         if r.held_goal_margin is not None:
             v = held_goal_speed(v, omega, observer.dist, observer.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
-        if r.mover_shield is not None:
+        if self.tracker is not None:
+            tracks = self.tracker(w.robot_pos, w.robot_yaw, observer.lidar, w.robot_pos, w.robot_active)
+            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, tracks,
+                              observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
+                              horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)
+        elif r.mover_shield is not None:
             movers = now = w.moving_discs()
             if self.delayed is not None:
                 movers, age = self.delayed(movers)

@@ -172,6 +172,13 @@ def _check_ranges(s: ScenarioSpec) -> None:
     for key in ("mover_shield_position_noise", "mover_shield_velocity_noise"):
         std = getattr(s.robots, key)
         need(math.isfinite(std) and std >= 0, f"robots.{key}", f"must be a standard deviation >= 0, got {std}")
+    need(s.robots.mover_shield_tracks in ("simulator", "scan"), "robots.mover_shield_tracks",
+         f"must be simulator or scan, got {s.robots.mover_shield_tracks!r}")
+    if s.robots.mover_shield_tracks == "scan":
+        for key, default in (("mover_shield_delay", 0.0), ("mover_shield_seen_only", False),
+                             ("mover_shield_position_noise", 0.0), ("mover_shield_velocity_noise", 0.0)):
+            need(getattr(s.robots, key) == default, f"robots.{key}",
+                 "plays a tracker on the simulator's movers: it does not apply with robots.mover_shield_tracks: scan")
     held = s.robots.held_goal_margin
     need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
          f"must be null or a margin > 0 (m), got {held}")

@@ -41,6 +41,12 @@ class Robots:
     the clearest of a fixed grid of commands against the movers and the robot's last scan
     (``mrta.envs.shield``). It reads the movers' true positions and velocities, which a robot
     gets from a tracker. ``null``: off."""
+    mover_shield_tracks: Literal["simulator", "scan"] = "simulator"
+    """Mover shield: where the moving obstacles it reads come from. ``simulator``: their true
+    positions and velocities (with the ``mover_shield_delay``, ``_seen_only`` and ``_noise``
+    keys below to play a tracker); ``scan``: each robot's own tracks from its scans, its pose and
+    its teammates' positions (``mrta.envs.tracker.ScanTracker``), what a robot without an
+    external tracker has."""
     mover_shield_margin: float = 0.05
     """Mover shield: the free distance (m) a command must keep from every mover to pass unchanged."""
     mover_shield_delay: float = 0.0

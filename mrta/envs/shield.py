@@ -148,7 +148,8 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
            movers: MovingDiscs, ranges: Tensor, angles: Tensor, range_max: float, grid: Tensor, *,
            horizon: float, margin: float, dt: float, known: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """The commands ``v``, ``w`` ``[B, R]`` of the ``acting`` robots after the shield (see the
-    module), with their scans ``ranges`` ``[B, R, L]`` at ``angles`` ``[L]``: unchanged where
+    module) against the arena's ``movers`` ``[B, M]`` or each robot's own tracks ``[B, R, M]``
+    (``mrta.envs.tracker``), with their scans ``ranges`` ``[B, R, L]`` at ``angles`` ``[L]``: unchanged where
     the robot's own command keeps ``margin`` from every mover it knows of (``known`` ``[B, R, M]``,
     e.g. ``seen_by_scan``; default: every active one) for ``horizon`` seconds, else the clearest
     of the policy's command and ``grid`` ``[K, 2]``. The candidates are only rolled out for the
@@ -156,8 +157,14 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     steps = max(1, round(horizon / dt))
     B, R = v.shape
     own = paths(pos.reshape(-1, 2), yaw.reshape(-1), v.reshape(-1, 1), w.reshape(-1, 1), steps, dt)
-    own = own.view(B, R, steps, 2)  # each arena's robots as the candidates of one row: no copy of the movers
-    unsafe = acting & (mover_clearance(own, radius, movers, dt, known) < margin)
+    per_robot = movers.pos.dim() == 4
+    if per_robot:  # each robot's own tracks: one row per robot
+        if known is not None:
+            raise ValueError("known applies to the arena's movers [B, M], not to each robot's own tracks [B, R, M]")
+        movers = MovingDiscs(*(x.flatten(0, 1) for x in movers))
+        unsafe = acting & (mover_clearance(own, radius, movers, dt).view(B, R) < margin)
+    else:  # each arena's robots as the candidates of one row: no copy of the movers
+        unsafe = acting & (mover_clearance(own.view(B, R, steps, 2), radius, movers, dt, known) < margin)
     idx = unsafe.view(-1).nonzero().squeeze(-1)  # robots, flat over [B * R]
     if idx.numel() == 0:
         return v, w
@@ -167,7 +174,8 @@ def shield(v: Tensor, w: Tensor, pos: Tensor, yaw: Tensor, acting: Tensor, radiu
     pos_n, yaw_n = pos.reshape(-1, 2)[idx], yaw.reshape(-1)[idx]
     p = paths(pos_n, yaw_n, cand_v, cand_w, steps, dt)  # [n, 1 + K, T, 2]
     known_n = None if known is None else known.reshape(B * R, 1, -1)[idx].expand(-1, p.shape[1], -1)
-    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[idx // R] for x in movers)), dt, known_n)
+    rows = idx if per_robot else idx // R
+    to_movers = mover_clearance(p, radius, MovingDiscs(*(x[rows] for x in movers)), dt, known_n)
     to_scan = scan_clearance(p, pos_n, yaw_n, ranges.reshape(B * R, -1)[idx], angles, range_max, radius)
     best = torch.minimum(to_movers, to_scan).argmax(-1, keepdim=True)  # ties: the policy's own first
     v = v.reshape(-1).index_put((idx,), cand_v.gather(-1, best).squeeze(-1)).view(B, R)
