@@ -355,6 +355,36 @@ def test_runner_applies_the_mover_shield_to_tracked_movers():
         PolicyRunner(ACTOR, mover_shield=0.0)
 
 
+def test_runner_shield_on_its_own_scan_tracks_needs_no_movers():
+    from mrta.deploy.runner import open_actor, read_scenario
+    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
+
+    spec = read_scenario(open_actor(ACTOR))
+    plain = PolicyRunner(ACTOR, scenario=spec)
+    own = PolicyRunner(ACTOR, mover_shield=1.0, mover_shield_tracks="scan")
+    assert not own.reads_tracks and own.own_tracks is not None
+    poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
+    a = beam_angles(360)
+    none = torch.zeros(1, 0, 2)
+    changed = 0
+    for t in range(20):  # a mover ahead coming at 0.2 m/s, the robot held at its pose
+        mover = torch.tensor([[[1.8 - 0.02 * t, 1.0]]])
+        ranges = cast_rays(torch.tensor([[[1.0, 1.0]]]), torch.zeros(1, 1), Circles(mover, torch.tensor([[0.2]]),
+                           torch.ones(1, 1, 1, dtype=torch.bool)), Boxes(none, none, torch.zeros(1, 0),
+                           torch.zeros(1, 0, dtype=torch.bool)), torch.ones(1, 1, dtype=torch.bool),
+                           torch.tensor([5.0]), Beams(a.cos(), a.sin(), 0.12, 3.5))[0, 0].numpy()
+        scan = lds01(ranges, 3.5)
+        first = (plain.reset if t == 0 else plain.act)(scan, poses, goals)
+        second = (own.reset if t == 0 else own.act)(scan, poses, goals)  # no movers= needed
+        changed += first != second
+        if t < 4:
+            assert len(own.tracks) == 0 and first == second  # no scan of 4 periods earlier yet
+    assert len(own.tracks) > 0 and changed > 0
+    assert np.allclose(own.tracks[:, 2:4].mean(0), [-0.2, 0.0], atol=0.05)
+    with pytest.raises(ValueError, match="mover_shield_tracks must be simulator or scan"):
+        PolicyRunner(ACTOR, mover_shield=1.0, mover_shield_tracks="lidar")
+
+
 def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
     """``stop_distance=``/``mover_shield=``/``held_goal_margin=``: the replayed commands are those
     of runners with the monitor, the shield (reading the bag's tracks) and the keep-out, and they
@@ -387,6 +417,30 @@ def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):
     res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
                           f"out={tmp_path / 'o2'}", "mover_shield=0"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "mover_shield must be > 0" in res.stderr and not (tmp_path / "o2").exists()
+
+
+def test_replay_bag_runs_the_shield_on_the_robots_own_scan_tracks(tmp_path, episodes):
+    """``mover_shield_tracks=scan``: a bag with no tracks topic replays with the shield on, each
+    command that of a runner tracking the movers from its own scans."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    steps, robots = episodes[0], [f"tb3_{i}" for i in range(4)]
+    write_bag(tmp_path / "episode", steps, robots, tracks=False)
+    script = str(ROOT / "scripts" / "replay_bag.py")
+    res = subprocess.run([sys.executable, script, f"bag={tmp_path / 'episode'}", f"policy={ACTOR}",
+                          f"out={tmp_path / 'out'}", f"robots=[{','.join(robots)}]", "mover_shield=1.0",
+                          "mover_shield_tracks=scan"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    sent: dict[str, list] = {f"/{ns}/cmd_vel": [] for ns in robots}
+    with AnyReader([tmp_path / "out"]) as reader:
+        for conn, _, raw in reader.messages():
+            sent[conn.topic].append((lambda m: (m.linear.x, m.angular.z))(reader.deserialize(raw, conn.msgtype)))
+    runners = [PolicyRunner(ACTOR, robot=i, mover_shield=1.0, mover_shield_tracks="scan") for i in range(4)]
+    for k, st in enumerate(steps):
+        for i, ns in enumerate(robots):
+            expected = (runners[i].reset if k == 0 else runners[i].act)(lds01(st.ranges[i], 3.5), st.poses, st.goals)
+            np.testing.assert_allclose(sent[f"/{ns}/cmd_vel"][k], expected, atol=1e-6, err_msg=f"{ns} step {k}")
 
 
 def test_runner_recovers_from_a_stall_as_the_env_does():

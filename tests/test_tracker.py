@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from conftest import MID, empty_env, place, step
@@ -120,3 +121,30 @@ def test_simulator_by_default_and_its_tracker_keys_do_not_mix_with_scan():
                        ("mover_shield_position_noise", 0.02)):
         with pytest.raises(ScenarioError, match=f"robots.{key}"):
             load_scenario("full", robots={"mover_shield_tracks": "scan", key: value})
+
+
+def test_the_numpy_tracker_of_the_robot_runner_gives_the_same_tracks():
+    import mrta.deploy.tracks as numpy_side
+    import mrta.envs.tracker as torch_side
+    from mrta.deploy.tracks import ScanTracks
+
+    for name in ("JOIN", "PUSH", "SPREAD", "FREE", "GATE", "TRACK_GATE", "ALPHA", "BETA", "COAST", "CONFIRM"):
+        assert getattr(numpy_side, name) == getattr(torch_side, name), name
+    ours, theirs = tracker(), ScanTracks(0.2, ANGLES.double().numpy(), 3.5, 0.1)
+    reported = 0
+    for t in range(40):  # a robot driving and turning past a static cylinder and two movers crossing
+        robot = (1.0 + 0.02 * t, 2.5, 0.05 * t)
+        movers = [(2.2, 1.6 + 0.02 * t, 0.2), (3.4 - 0.015 * t, 3.0, 0.2), (2.6, 3.2, 0.15)]
+        pos, yaw, ranges = scan(robot, movers)
+        if t == 25:
+            ours.reset(torch.tensor([0]))
+            theirs.reset()
+        a = ours(pos, yaw, ranges, pos, torch.ones(1, 1, dtype=torch.bool))
+        on = a.active[0, 0]
+        mine = torch.cat((a.pos[0, 0, on], a.vel[0, 0, on]), -1).double().numpy()
+        other = theirs(pos[0, 0].double().numpy(), float(yaw[0, 0]), ranges[0, 0].double().numpy(),
+                       pos[0].double().numpy())
+        assert other.shape == (len(mine), 5) and (other[:, 4] == 0.2).all()
+        assert np.allclose(np.sort(other[:, :4], 0), np.sort(mine, 0), atol=1e-4)
+        reported += len(mine)
+    assert reported > 20  # both trackers followed the movers for most of the run

@@ -185,7 +185,7 @@ class Replayed:
 def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list[str] | None = None,
            goals: np.ndarray | None = None, tracks: str = "tracked_obstacles", stop_distance: float | None = None,
            mover_shield: float | None = None, stall_recovery: float | None = None,
-           held_goal_margin: float | None = None) -> Replayed:
+           held_goal_margin: float | None = None, mover_shield_tracks: str | None = None) -> Replayed:
     """Run the policy over a recorded bag and write its commands to the new bag ``out``.
 
     ``robots``: the namespaces in slot order (``None``: ``[""]``, the topics ``/scan`` and
@@ -194,8 +194,9 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
     by the team if absolute (``/...``); read only for a policy trained with ``observation.movers``
     or with the mover shield on. ``stop_distance``, ``mover_shield``, ``stall_recovery``,
     ``held_goal_margin``: the collision monitor's margin, the mover shield's horizon, the stall
-    recovery's turn time and the held-goal keep-out's margin (``PolicyRunner``'s; None: the
-    policy's scenario's).
+    recovery's turn time and the held-goal keep-out's margin, ``mover_shield_tracks``: ``scan``
+    for the shield on each robot's own tracks from its scans (no tracks topic read for it)
+    (``PolicyRunner``'s; None: the policy's scenario's).
     A control step runs every ``episode.control_period`` from the first scan of the first robot
     once every robot has a scan, a pose (and tracks); each robot uses its latest scan (and
     tracks) and every robot's latest pose at that time.
@@ -204,7 +205,8 @@ def replay(bag: str | Path, policy: str | Path, out: str | Path, *, robots: list
 
     robots = [""] if robots is None else list(robots)
     runners = [PolicyRunner(policy, robot=i, stop_distance=stop_distance, mover_shield=mover_shield,
-                            stall_recovery=stall_recovery, held_goal_margin=held_goal_margin)
+                            stall_recovery=stall_recovery, held_goal_margin=held_goal_margin,
+                            mover_shield_tracks=mover_shield_tracks)
                for i in range(len(robots))]
     period_ns = round(runners[0].dt * 1e9)
     scan_topics = {topic(ns, "scan"): i for i, ns in enumerate(robots)}
@@ -310,11 +312,15 @@ class ReplayConfig:
     """The held-goal keep-out's margin (m): the linear command capped so the robot stays this far
     outside the tolerance of goals others hold; default: the policy's scenario's
     ``robots.held_goal_margin``."""
+    mover_shield_tracks: str | None = None
+    """Where the mover shield's tracks come from: ``scan``, each robot's own tracks from its scans
+    (``mrta.deploy.tracks``; no tracks topic read for the shield), or ``simulator``, the ``tracks``
+    topic; default: the policy's scenario's ``robots.mover_shield_tracks``."""
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python scripts/replay_bag.py bag=IN policy=ACTOR.onnx out=OUT [robots=[ns, ...]] [goals=[[x, y], ...]] [tracks=TOPIC]
-    [stop_distance=M] [mover_shield=S] [stall_recovery=S] [held_goal_margin=M]``"""
+    [stop_distance=M] [mover_shield=S] [stall_recovery=S] [held_goal_margin=M] [mover_shield_tracks=scan]``"""
     import sys
 
     from mrta.config import ConfigError, build, cli_args, parse_overrides
@@ -345,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"{key} must be > 0 and finite, got {value!r}")
         done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
                       stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
-                      stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin)
+                      stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin,
+                      mover_shield_tracks=cfg.mover_shield_tracks)
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from mrta.deploy.tracks import ScanTracks
+
 
 @dataclass
 class LaserScan:
@@ -258,11 +260,15 @@ class PolicyRunner:
             ``robots.stall_recovery`` (None: the scenario's, off by default).
         held_goal_margin: a held-goal keep-out margin (m, > 0) instead of the scenario's
             ``robots.held_goal_margin`` (None: the scenario's, off by default).
+        mover_shield_tracks: ``"scan"``: the mover shield reads the robot's own tracks from its
+            scans (``mrta.deploy.tracks.ScanTracks``) and ``act`` needs no ``movers`` for it;
+            ``"simulator"``: it reads ``movers``. None: the scenario's ``robots.mover_shield_tracks``.
     """
 
     def __init__(self, onnx_path: str | Path, robot: int = 0, *, scenario: dict[str, Any] | None = None,
                  stop_distance: float | None = None, mover_shield: float | None = None,
-                 stall_recovery: float | None = None, held_goal_margin: float | None = None) -> None:
+                 stall_recovery: float | None = None, held_goal_margin: float | None = None,
+                 mover_shield_tracks: str | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
@@ -292,6 +298,11 @@ class PolicyRunner:
         self.mover_shield = None if shield is None else float(shield)
         """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
         self.shield_margin = float(r.get("mover_shield_margin", 0.05))
+        source = r.get("mover_shield_tracks", "simulator") if mover_shield_tracks is None else mover_shield_tracks
+        if source not in ("simulator", "scan"):
+            raise ValueError(f"mover_shield_tracks must be simulator or scan, got {source!r}")
+        self.own_tracks: ScanTracks | None = None
+        """The robot's own tracks for the shield (``mover_shield_tracks: scan``; None: ``movers``)."""
         if stall_recovery is not None and not (math.isfinite(stall_recovery) and stall_recovery > 0):
             raise ValueError(f"stall_recovery must be a turn time > 0 (s), got {stall_recovery}")
         turn = r.get("stall_recovery") if stall_recovery is None else stall_recovery
@@ -304,6 +315,9 @@ class PolicyRunner:
         """The held-goal keep-out's margin (``robots.held_goal_margin``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
+        if self.mover_shield is not None and source == "scan":
+            self.own_tracks = ScanTracks(float(self.spec["moving_obstacles"]["radius"]), self.scan_angles,
+                                         float(lid["range_max"]), self.dt)
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
         self.perm = (np.arange(self.R)[:, None] + np.arange(1, self.R)) % self.R  # others of robot i: i+1, i+2, ...
         self.steps = 0
@@ -340,7 +354,7 @@ class PolicyRunner:
     @property
     def reads_tracks(self) -> bool:
         """Whether ``act`` needs ``movers=``: the policy reads tracks, or the mover shield does."""
-        return self.tracked > 0 or self.mover_shield is not None
+        return self.tracked > 0 or (self.mover_shield is not None and self.own_tracks is None)
 
     def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None,
                 age: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -390,6 +404,9 @@ class PolicyRunner:
         self.done = np.zeros(self.R, dtype=bool)
         self.dist, self.bearing = dist, bearing
         self.lidar = self.resample(scan)
+        if self.own_tracks is not None:
+            self.own_tracks.reset()
+            self.tracks = self.own_tracks(*self.pose, self.lidar, pos[ract])
         frame = np.stack((dist, bearing, np.zeros_like(dist), np.zeros_like(dist)), axis=1) * valid[:, None, :]
         self.goals_h = np.repeat(frame[:, None], self.H, axis=1)  # [R, H, 4, G]
         self.scan_h = np.repeat(np.stack((self.lidar, np.zeros_like(self.lidar)))[None], self.H, axis=0)  # [H, 2, L]
@@ -442,6 +459,8 @@ class PolicyRunner:
         lid = self.resample(scan)
         dlid = (lid - self.lidar) / self.dt
         self.lidar = lid
+        if self.own_tracks is not None:
+            self.tracks = self.own_tracks(*self.pose, lid, pos[ract])
         frame = np.stack((dist, bearing, ddist, dbear), axis=1) * valid[:, None, :]
         self.goals_h = np.concatenate((frame[:, None], self.goals_h[:, :-1]), axis=1)
         self.scan_h = np.concatenate((np.stack((lid, dlid))[None], self.scan_h[:-1]), axis=0)

@@ -181,7 +181,7 @@ class ScanTracker:
         used = torch.zeros_like(candidate)
         match = torch.zeros_like(self.missed)
         got = torch.zeros_like(self.alive)
-        for k in range(gap.shape[-2]):  # slot order: the older track first where two want one centre
+        for k in range(gap.shape[-2]):  # in slot order where two tracks want one centre
             g, j = torch.where(used, torch.inf, gap[..., k, :]).min(-1)
             ok = g <= TRACK_GATE
             match[..., k], got[..., k] = j, ok
