@@ -210,13 +210,13 @@ class MultiRobotEnv(EnvBase):
         dist, bearing = self.observer.polar(w.robot_pos, w.robot_yaw, w.goal_pos)
         valid = w.robot_active.unsqueeze(-1) & w.goal_active.unsqueeze(1)
         lidar = self._sense(w.lidar(), w.robot_active)
-        prev_dist = self.observer.dist
+        prev_dist = self.observer.state.dist
         self.observer.step(dist, bearing, lidar, valid)
 
         claimable = w.goal_active & (w.goal_owner < 0)
         masked = torch.where(claimable.unsqueeze(1), dist, torch.inf)
         inputs = RewardInputs(
-            dist=dist, bearing=bearing, dist0=self.observer.dist0, prev_dist=prev_dist,
+            dist=dist, bearing=bearing, dist0=self.observer.state.dist0, prev_dist=prev_dist,
             target=masked.argmin(-1), has_target=claimable.any(-1, keepdim=True).expand(-1, self.R),
             lidar_min=lidar.amin(-1), robot_active=w.robot_active, time=w.time, t_max=w.t_max,
             control_period=self.spec.episode.control_period, claimable=claimable, goal_owner=w.goal_owner,
@@ -260,9 +260,9 @@ class MultiRobotEnv(EnvBase):
             mine = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)
             goal_mask = goal_mask & ((w.goal_owner < 0).unsqueeze(1) | mine)
         obs = {
-            "goals": o.goals,
+            "goals": o.state.goals,
             "others": others,
-            "lidar": o.scan,
+            "lidar": o.state.scan,
             "time": (w.time.view(B, 1, 1) * w.robot_active.unsqueeze(-1)).expand(B, R, 1),
             "goal_mask": goal_mask,
             "other_mask": other_mask,
@@ -275,7 +275,7 @@ class MultiRobotEnv(EnvBase):
                 self.spec.observation.movers, self.spec.lidar.range_max)
         if self.spec.observation.assignment:
             obs["goal_assigned"] = assignment_one_hot(
-                self.observer.dist, w.robot_active & ~w.robot_done, w.goal_active & (w.goal_owner < 0))
+                self.observer.state.dist, w.robot_active & ~w.robot_done, w.goal_active & (w.goal_owner < 0))
         owner = w.goal_owner.unsqueeze(1) == torch.arange(R, device=self.device).view(1, R, 1)  # [B, R, G]
         claimed_goal = torch.where(owner.any(-1), owner.float().argmax(-1), -1)
         agents = TensorDict(

@@ -65,14 +65,14 @@ class SafetyLayers:
         r, dt = self.spec.robots, self.spec.episode.control_period
         driving = w.robot_active & ~w.robot_done
         if self.recovery is not None:
-            v, omega = self.recovery(v, omega, w.robot_pos, driving, observer.lidar)
+            v, omega = self.recovery(v, omega, w.robot_pos, driving, observer.state.lidar)
         if r.held_goal_margin is not None:
-            v = held_goal_speed(v, omega, observer.dist, observer.bearing, w.goal_owner,
+            v = held_goal_speed(v, omega, observer.state.dist, observer.state.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
         if self.tracker is not None:
-            tracks = self.tracker(w.robot_pos, w.robot_yaw, observer.lidar, w.robot_pos, w.robot_active)
+            tracks = self.tracker(w.robot_pos, w.robot_yaw, observer.state.lidar, w.robot_pos, w.robot_active)
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, tracks,
-                              observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
+                              observer.state.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
                               horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)
         elif r.mover_shield is not None:
             movers = now = w.moving_discs()
@@ -83,11 +83,11 @@ class SafetyLayers:
                 movers = tracked(movers, r.mover_shield_position_noise, r.mover_shield_velocity_noise, w.generator)
             known = None
             if r.mover_shield_seen_only:  # the current scan tells which movers a tracker would report
-                known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.lidar, self.scan_angles,
+                known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.state.lidar, self.scan_angles,
                                      self.spec.lidar.range_max)
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, movers,
-                              observer.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
+                              observer.state.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
                               horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt, known=known)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
-            v = monitor_speed(v, omega, observer.lidar, self.scan_angles, r.radius, r.stop_distance, dt)
+            v = monitor_speed(v, omega, observer.state.lidar, self.scan_angles, r.radius, r.stop_distance, dt)
         return v, omega

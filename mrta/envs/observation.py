@@ -18,6 +18,7 @@ Inactive goals and robots are zero here and flagged by the masks.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -57,19 +58,34 @@ def tracked_movers(robot_pos: Tensor, robot_yaw: Tensor, robot_active: Tensor, m
     return features, mask
 
 
+class ObserverState(NamedTuple):
+    """What the observer keeps of ``B`` arenas between steps: the last frame (for derivatives)
+    and the frame history, newest first."""
+
+    dist: Tensor
+    """``[B, R, G]`` distance from each robot to each goal now."""
+    bearing: Tensor
+    """``[B, R, G]`` bearing of each goal from each robot's heading now."""
+    dist0: Tensor
+    """``[B, R, G]`` the distances at the episode start."""
+    lidar: Tensor
+    """``[B, R, bins]`` the pooled readings now."""
+    goals: Tensor
+    """``[B, R, H, 4, G]`` the goal-feature history (O_c)."""
+    scan: Tensor
+    """``[B, R, H, 2, bins]`` the readings and their derivative, history (O_l)."""
+
+
 class Observer:
-    """Keeps the previous frame (for derivatives) and the history buffers of ``B`` arenas."""
+    """Keeps the ``ObserverState`` of ``B`` arenas and builds each frame from the world's readings."""
 
     def __init__(self, spec: ScenarioSpec, num_envs: int, device: torch.device) -> None:
         self.spec = spec
         B, R, G = num_envs, spec.robots.slots, spec.goals.slots
         self.H, self.bins, self.dt = spec.observation.history, spec.lidar_bins, spec.episode.control_period
         z = lambda *s: torch.zeros(*s, device=device)  # noqa: E731
-        self.dist, self.bearing, self.dist0 = z(B, R, G), z(B, R, G), z(B, R, G)
-        self.prev_dist = z(B, R, G)
-        self.lidar = z(B, R, self.bins)
-        self.goals = z(B, R, self.H, 4, G)
-        self.scan = z(B, R, self.H, 2, self.bins)
+        self.state = ObserverState(z(B, R, G), z(B, R, G), z(B, R, G), z(B, R, self.bins),
+                                   z(B, R, self.H, 4, G), z(B, R, self.H, 2, self.bins))
         # others[i, k] = (i + 1 + k) % R
         self.perm = (torch.arange(R, device=device).view(-1, 1) + torch.arange(1, R, device=device)) % R
 
@@ -87,39 +103,36 @@ class Observer:
 
     def reset(self, idx: Tensor, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:
         """Start the history of environments ``idx`` from their current frame (``[n, ...]`` inputs)."""
-        # copy-on-write: the last step's observation still references these buffers
-        self.dist, self.bearing, self.dist0 = self.dist.clone(), self.bearing.clone(), self.dist0.clone()
-        self.prev_dist, self.lidar = self.prev_dist.clone(), self.lidar.clone()
-        self.goals, self.scan = self.goals.clone(), self.scan.clone()
-        self.dist[idx], self.bearing[idx], self.dist0[idx], self.prev_dist[idx] = dist, bearing, dist, dist
+        s = ObserverState(*(x.clone() for x in self.state))  # copy-on-write: the last observation references these
+        s.dist[idx], s.bearing[idx], s.dist0[idx] = dist, bearing, dist
         lid = self.pool(lidar)
-        self.lidar[idx] = lid
+        s.lidar[idx] = lid
         zero = torch.zeros_like(dist)
         frame = torch.stack((dist, bearing, zero, zero), dim=2) * valid.unsqueeze(2)  # [n, R, 4, G]
-        self.goals[idx] = frame.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
+        s.goals[idx] = frame.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
         scan = torch.stack((lid, torch.zeros_like(lid)), dim=2)
-        self.scan[idx] = scan.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
+        s.scan[idx] = scan.unsqueeze(2).expand(-1, -1, self.H, -1, -1)
+        self.state = s
 
     def step(self, dist: Tensor, bearing: Tensor, lidar: Tensor, valid: Tensor) -> None:
         """Append the frame of every environment (``[B, ...]`` inputs)."""
-        ddist = (dist - self.dist) / self.dt
-        dbear = wrap_angle(bearing - self.bearing) / self.dt
-        self.prev_dist = self.dist
-        self.dist, self.bearing = dist, bearing
+        s = self.state
+        ddist = (dist - s.dist) / self.dt
+        dbear = wrap_angle(bearing - s.bearing) / self.dt
         lid = self.pool(lidar)
-        dlid = (lid - self.lidar) / self.dt
-        self.lidar = lid
+        dlid = (lid - s.lidar) / self.dt
         frame = torch.stack((dist, bearing, ddist, dbear), dim=2) * valid.unsqueeze(2)
         scan = torch.stack((lid, dlid), dim=2)
         if self.H == 1:
-            self.goals, self.scan = frame.unsqueeze(2), scan.unsqueeze(2)
+            goals, scans = frame.unsqueeze(2), scan.unsqueeze(2)
         else:
-            self.goals = torch.cat((frame.unsqueeze(2), self.goals[:, :, :-1]), dim=2)
-            self.scan = torch.cat((scan.unsqueeze(2), self.scan[:, :, :-1]), dim=2)
+            goals = torch.cat((frame.unsqueeze(2), s.goals[:, :, :-1]), dim=2)
+            scans = torch.cat((scan.unsqueeze(2), s.scan[:, :, :-1]), dim=2)
+        self.state = ObserverState(dist, bearing, s.dist0, lid, goals, scans)
 
     def others(self, robot_valid: Tensor) -> tuple[Tensor, Tensor]:
         """``[B, R, H, R-1, 4, G]`` goal features of the other robots and their mask ``[B, R, R-1]``."""
-        other = self.goals[:, self.perm]  # [B, R, R-1, H, 4, G]
+        other = self.state.goals[:, self.perm]  # [B, R, R-1, H, 4, G]
         mask = robot_valid[:, self.perm]  # [B, R, R-1]
         other = other * mask.view(*mask.shape, 1, 1, 1)
         return other.transpose(2, 3), mask
