@@ -25,6 +25,8 @@ CONFIGS = {
     "keep-out 1 cm": {"held_goal_margin": 0.01},
     "the three": THREE,
     "the four": {**THREE, "held_goal_margin": 0.01},
+    "shield 1 s on scan tracks": {"mover_shield": 1.0, "mover_shield_tracks": "scan"},
+    "the four on scan tracks": {**THREE, "held_goal_margin": 0.01, "mover_shield_tracks": "scan"},
 }
 """``robots`` overrides of the ``full`` scenario, by name."""
 

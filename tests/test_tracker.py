@@ -128,7 +128,7 @@ def test_the_numpy_tracker_of_the_robot_runner_gives_the_same_tracks():
     import mrta.envs.tracker as torch_side
     from mrta.deploy.tracks import ScanTracks
 
-    for name in ("JOIN", "PUSH", "SPREAD", "FREE", "GATE", "TRACK_GATE", "ALPHA", "BETA", "COAST", "CONFIRM"):
+    for name in ("JOIN", "PUSH", "SPREAD", "FREE", "GATE", "TRACK_GATE", "ALPHA", "BETA", "COAST", "CONFIRM", "NEAREST"):
         assert getattr(numpy_side, name) == getattr(torch_side, name), name
     ours, theirs = tracker(), ScanTracks(0.2, ANGLES.double().numpy(), 3.5, 0.1)
     reported = 0

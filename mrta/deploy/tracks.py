@@ -11,8 +11,8 @@ import numpy as np
 
 JOIN, PUSH, SPREAD, FREE, GATE, TRACK_GATE = 0.1, 0.9, 0.05, 0.05, 0.05, 0.15
 """Distances (m, ``PUSH`` in radii) of ``mrta.envs.tracker``, where each is documented."""
-ALPHA, BETA, COAST, CONFIRM = 0.5, 0.2, 3, 2
-"""The tracks' filter gains and periods (``mrta.envs.tracker``)."""
+ALPHA, BETA, COAST, CONFIRM, NEAREST = 0.5, 0.2, 3, 2, 16
+"""The tracks' filter gains, periods and candidates kept (``mrta.envs.tracker``)."""
 
 
 def segments(points: np.ndarray, returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -64,7 +64,7 @@ class ScanTracks:
         reach = np.where((ranges > 0) & (ranges < self.range_max - 1e-4), ranges, self.range_max)
         return returns & (np.minimum(reach[lo], reach[(lo + 1) % L]) > rho + FREE)
 
-    def _discs(self, points, returns, free, pos, team) -> tuple[np.ndarray, ...]:
+    def _discs(self, points, returns, free, pos) -> tuple[np.ndarray, ...]:
         L = len(points)
         seg, ends = segments(points, returns)
         w = returns.astype(np.float64)
@@ -76,8 +76,7 @@ class ScanTracks:
         away = mean - pos
         dist = np.linalg.norm(away, axis=-1)
         centre = mean + PUSH * self.radius * away / np.maximum(dist, 1e-6)[:, None]
-        mate = (np.linalg.norm(centre[:, None] - team[None], axis=-1) < self.radius).any(1)
-        candidate = ends & (count >= 2) & (spread <= 1.2 * self.radius + SPREAD) & ~mate
+        candidate = ends & (count >= 2) & (spread <= 1.2 * self.radius + SPREAD)
         n_free = np.bincount(seg, weights=(free & returns).astype(np.float64), minlength=L)
         return centre, candidate, n_free, dist
 
@@ -89,10 +88,16 @@ class ScanTracks:
         old = self.ring[self.head]
         points, returns = self._points(pos, yaw, ranges)
         free = self._free(points, returns, old) if old is not None else np.zeros_like(returns)
-        c1, k1, n_free, d1 = self._discs(points, returns, free, pos, team)
-        c2, k2, _, d2 = self._discs(points, free, free, pos, team)
-        centre, candidate = np.concatenate((c1, c2)), np.concatenate((k1, k2))
-        fresh, dist = np.concatenate((k1 & (n_free > 0), k2)), np.concatenate((d1, d2))
+        c1, k1, n_free, d1 = self._discs(points, returns, free, pos)
+        c2, k2, _, d2 = self._discs(points, free, free, pos)
+        candidate = np.concatenate((k1, k2))
+        dist = np.where(candidate, np.concatenate((d1, d2)), np.inf)
+        near = np.argsort(dist, kind="stable")[:NEAREST]
+        near = near[np.isfinite(dist[near])]  # the nearest candidates, nearest first
+        centre, dist = np.concatenate((c1, c2))[near], dist[near]
+        mate = (np.linalg.norm(centre[:, None] - team[None], axis=-1) < self.radius).any(1)
+        candidate = ~mate
+        fresh = np.concatenate((k1 & (n_free > 0), k2))[near] & candidate
 
         pred = self.pos + self.vel * self.dt
         gap = np.linalg.norm(pred[:, None] - centre[None], axis=-1)

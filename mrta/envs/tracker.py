@@ -68,6 +68,9 @@ COAST = 3
 CONFIRM = 2
 """Updates a track needs, its birth included, before it is reported."""
 
+NEAREST = 16
+"""Candidates kept per robot and period, the nearest: the tracks and their births draw from these."""
+
 
 def segments(points: Tensor, returns: Tensor) -> tuple[Tensor, Tensor]:
     """Each reading's segment ``[..., L]`` (the index of the segment's last reading, round the
@@ -119,7 +122,7 @@ class ScanTracker:
         z = lambda *s, **k: torch.zeros(window, num_envs, robots, *s, device=device, **k)  # noqa: E731
         # the last `window` periods, a ring whose oldest entry is at `head`
         self.pos, self.yaw, self.ranges = z(2), z(), z(L)
-        self.centres, self.candidate = z(2 * L, 2), z(2 * L, dtype=torch.bool)
+        self.centres, self.candidate = z(NEAREST, 2), z(NEAREST, dtype=torch.bool)
         self.seen = z(dtype=torch.bool)
         """Whether each ring entry holds a scan of the current episode."""
         self.head = 0
@@ -137,21 +140,34 @@ class ScanTracker:
 
     def candidates(self, pos: Tensor, yaw: Tensor, ranges: Tensor, team_pos: Tensor,
                    team_active: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """Steps 1 and 2 of the module: centres ``[B, R, L, 2]``, which slots hold a candidate,
-        which candidates have a return in former free space, and each centre's distance to the robot."""
+        """Steps 1 and 2 of the module for the ``NEAREST`` candidates of each robot: centres
+        ``[B, R, NEAREST, 2]``, which slots hold one, which have a return in former free space,
+        and their distances to the robot."""
         h = self.head
         points, returns = scan_returns(pos, yaw, ranges, self.angles, self.range_max)
         free = in_free_space(points, returns, self.pos[h], self.yaw[h], self.ranges[h], self.angle0, self.range_max)
         free = free & self.seen[h].unsqueeze(-1)
-        centre, candidate, n_free, dist = self.discs(points, returns, free, pos, team_pos, team_active)
+        centre, candidate, n_free, dist = self.discs(points, returns, free, pos)
         # a mover touching a wall or an obstacle joins its segment: its returns in former free space alone
-        centre2, candidate2, _, dist2 = self.discs(points, free, free, pos, team_pos, team_active)
-        return (torch.cat((centre, centre2), -2), torch.cat((candidate, candidate2), -1),
-                torch.cat((candidate & (n_free > 0), candidate2), -1), torch.cat((dist, dist2), -1))
+        centre2, candidate2, _, dist2 = self.discs(points, free, free, pos)
+        candidate, centre = torch.cat((candidate, candidate2), -1), torch.cat((centre, centre2), -2)
+        fresh = torch.cat((candidate[..., : points.shape[-2]] & (n_free > 0), candidate2), -1)
+        dist = torch.where(candidate, torch.cat((dist, dist2), -1), torch.inf)
+        k = min(NEAREST, dist.shape[-1])
+        dist, near = dist.topk(k, dim=-1, largest=False)  # [B, R, k]
+        centre = centre.gather(-2, near.unsqueeze(-1).expand(*near.shape, 2))
+        mate = ((centre.unsqueeze(-2) - team_pos[:, None, None]).norm(dim=-1) < self.radius) & team_active[:, None, None]
+        candidate = dist.isfinite() & ~mate.any(-1)
+        fresh = fresh.gather(-1, near) & candidate
+        if k < NEAREST:
+            pad = NEAREST - k
+            centre = torch.cat((centre, centre.new_zeros(*centre.shape[:-2], pad, 2)), -2)
+            candidate, fresh = (torch.cat((x, x.new_zeros(*x.shape[:-1], pad)), -1) for x in (candidate, fresh))
+            dist = torch.cat((dist, dist.new_full((*dist.shape[:-1], pad), torch.inf)), -1)
+        return centre, candidate, fresh, dist
 
-    def discs(self, points: Tensor, returns: Tensor, free: Tensor, pos: Tensor, team_pos: Tensor,
-              team_active: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """The segments of ``returns``: centres, which are candidates, their returns in ``free``, distances."""
+    def discs(self, points: Tensor, returns: Tensor, free: Tensor, pos: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The segments of ``returns``: centres, which are candidate-sized, their returns in ``free``, distances."""
         seg, ends = segments(points, returns)
         w = returns.to(points.dtype)
         count = torch.zeros_like(w).scatter_add_(-1, seg, w)
@@ -162,8 +178,7 @@ class ScanTracker:
         away = mean - pos.unsqueeze(-2)
         dist = away.norm(dim=-1)
         centre = mean + PUSH * self.radius * away / dist.clamp_min(1e-6).unsqueeze(-1)
-        mate = ((centre.unsqueeze(-2) - team_pos[:, None, None]).norm(dim=-1) < self.radius) & team_active[:, None, None]
-        candidate = ends & (count >= 2) & (spread <= 1.2 * self.radius + SPREAD) & ~mate.any(-1)
+        candidate = ends & (count >= 2) & (spread <= 1.2 * self.radius + SPREAD)
         n_free = torch.zeros_like(w).scatter_add_(-1, seg, (free & returns).to(w.dtype))
         return centre, candidate, n_free, dist
 
