@@ -11,7 +11,8 @@ scan (held still: static obstacles, walls, other robots).
 Its inputs are what a robot has: its pose, its scan, and the moving obstacles' positions and
 velocities, which on a robot come from a tracker (the ``observation.movers`` tracks); the
 simulator gives it the true ones, or those of a few steps earlier brought forward by their age
-(``DelayedMovers`` and ``predicted``: a tracker's latency).
+(``DelayedMovers`` and ``predicted``: a tracker's latency), or each robot's own tracks from its
+scans (``mrta.envs.tracker``, ``robots.mover_shield_tracks: scan``).
 """
 
 from __future__ import annotations
