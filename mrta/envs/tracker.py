@@ -12,7 +12,7 @@ Each control period, for every robot:
    or an obstacle joins that one's segment; its leading returns stand apart). A segment small
    enough to be a moving cylinder of radius ``radius``, with two returns or more and not at a
    teammate, is a candidate; its centre is put ``PUSH`` radii behind the mean of its returns,
-   seen from the robot.
+   seen from the robot. The ``NEAREST`` candidates go on.
 3. **Tracks.** Each live track takes the nearest unused candidate within ``TRACK_GATE`` of its
    prediction and updates its centre and velocity with an alpha-beta filter; a track without
    one lives on its prediction for ``COAST`` periods. A candidate with a return in former free
@@ -189,9 +189,9 @@ class ScanTracker:
         h = self.head
         centre, candidate, fresh, dist = self.candidates(pos, yaw, ranges, team_pos, team_active)
 
-        # step 3: each live track takes the nearest free candidate within GATE of its prediction
+        # step 3: each live track takes the nearest unused candidate within TRACK_GATE of its prediction
         pred = self.track_pos + self.track_vel * self.dt
-        gap = (pred.unsqueeze(-2) - centre.unsqueeze(-3)).norm(dim=-1)  # [B, R, slots, L]
+        gap = (pred.unsqueeze(-2) - centre.unsqueeze(-3)).norm(dim=-1)  # [B, R, slots, NEAREST]
         gap = torch.where(candidate.unsqueeze(-2) & self.alive.unsqueeze(-1), gap, torch.inf)
         used = torch.zeros_like(candidate)
         match = torch.zeros_like(self.missed)
@@ -219,7 +219,7 @@ class ScanTracker:
         born = free & order.values.gather(-1, rank).isfinite()
         new = centre.gather(-2, src.unsqueeze(-1).expand(*src.shape, 2))  # [B, R, slots, 2]
         old = self.centres[h]
-        back = (new.unsqueeze(-2) - old.unsqueeze(-3)).norm(dim=-1)  # [B, R, slots, 2L]
+        back = (new.unsqueeze(-2) - old.unsqueeze(-3)).norm(dim=-1)  # [B, R, slots, NEAREST]
         back = torch.where((self.candidate[h] & self.seen[h].unsqueeze(-1)).unsqueeze(-2), back, torch.inf)
         g, j = back.min(-1)
         vel0 = (new - old.gather(-2, j.unsqueeze(-1).expand_as(new))) / (self.window * self.dt)
