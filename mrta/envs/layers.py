@@ -15,6 +15,7 @@ from torch import Tensor
 from mrta.envs.actions import held_goal_speed, monitor_speed
 from mrta.envs.lidar import beam_angles
 from mrta.envs.observation import Observer
+from mrta.envs.physics import MovingDiscs
 from mrta.envs.recovery import StallRecovery
 from mrta.envs.scenario import ScenarioSpec
 from mrta.envs.shield import DelayedMovers, candidates, predicted, seen_by_scan, shield, tracked
@@ -69,25 +70,30 @@ class SafetyLayers:
         if r.held_goal_margin is not None:
             v = held_goal_speed(v, omega, observer.state.dist, observer.state.bearing, w.goal_owner,
                                 self.spec.goals.tolerance, r.held_goal_margin, dt)
-        if self.tracker is not None:
-            tracks = self.tracker(w.robot_pos, w.robot_yaw, observer.state.lidar, w.robot_pos, w.robot_active)
-            v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, tracks,
-                              observer.state.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
-                              horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt)
-        elif r.mover_shield is not None:
-            movers = now = w.moving_discs()
-            if self.delayed is not None:
-                movers, age = self.delayed(movers)
-                movers = predicted(movers, age * dt)
-            if r.mover_shield_position_noise or r.mover_shield_velocity_noise:
-                movers = tracked(movers, r.mover_shield_position_noise, r.mover_shield_velocity_noise, w.generator)
-            known = None
-            if r.mover_shield_seen_only:  # the current scan tells which movers a tracker would report
-                known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.state.lidar, self.scan_angles,
-                                     self.spec.lidar.range_max)
+        if r.mover_shield is not None:
+            movers, known = self._shield_movers(w, observer)
             v, omega = shield(v, omega, w.robot_pos, w.robot_yaw, driving, r.radius, movers,
                               observer.state.lidar, self.scan_angles, self.spec.lidar.range_max, self.shield_grid,
                               horizon=r.mover_shield, margin=r.mover_shield_margin, dt=dt, known=known)
         if r.stop_distance is not None:  # the scan the policy just read, as the robot's monitor sees it
             v = monitor_speed(v, omega, observer.state.lidar, self.scan_angles, r.radius, r.stop_distance, dt)
         return v, omega
+
+    def _shield_movers(self, w: World, observer: Observer) -> tuple[MovingDiscs, Tensor | None]:
+        """The movers the shield reads (each robot's own tracks ``[B, R, K]``, or the arena's
+        ``[B, M]`` as the ``mover_shield_*`` keys play a tracker on them) and, for the latter,
+        which each robot knows of (None: all)."""
+        r = self.spec.robots
+        if self.tracker is not None:
+            return self.tracker(w.robot_pos, w.robot_yaw, observer.state.lidar, w.robot_pos, w.robot_active), None
+        movers = now = w.moving_discs()
+        if self.delayed is not None:
+            movers, age = self.delayed(movers)
+            movers = predicted(movers, age * self.spec.episode.control_period)
+        if r.mover_shield_position_noise or r.mover_shield_velocity_noise:
+            movers = tracked(movers, r.mover_shield_position_noise, r.mover_shield_velocity_noise, w.generator)
+        known = None
+        if r.mover_shield_seen_only:  # the current scan tells which movers a tracker would report
+            known = seen_by_scan(now, w.robot_pos, w.robot_yaw, observer.state.lidar, self.scan_angles,
+                                 self.spec.lidar.range_max)
+        return movers, known
