@@ -106,8 +106,8 @@ class ScanTracks:
         got = np.zeros(self.slots, bool)
         for k in range(self.slots):
             g = np.where(used, np.inf, gap[k])
-            j = int(np.argmin(g))
-            if g[j] <= TRACK_GATE:
+            j = int(np.argmin(g)) if len(g) else -1  # no candidates: every track coasts
+            if j >= 0 and g[j] <= TRACK_GATE:
                 got[k], used[j] = True, True
                 residual = centre[j] - pred[k]
                 self.pos[k], self.vel[k] = pred[k] + ALPHA * residual, self.vel[k] + (BETA / self.dt) * residual
@@ -121,7 +121,7 @@ class ScanTracks:
         births = [int(i) for i in order if fresh[i] and not used[i]]
         for k, i in zip(np.flatnonzero(~self.alive), births, strict=False):
             v0 = np.zeros(2)
-            if old is not None:
+            if old is not None and len(old[3]):
                 back = np.where(old[4], np.linalg.norm(centre[i] - old[3], axis=-1), np.inf)
                 j = int(np.argmin(back))
                 if back[j] <= self.gate:
