@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
+import functools
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +21,31 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 from mrta.envs import MultiRobotEnv, load_scenario  # noqa: E402
+
+SHIPPED_ACTOR = Path(__file__).resolve().parents[1] / "pretrained" / "mrta_full_task_actor.onnx"
+LAYER_KEYS = ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin")
+
+
+@functools.cache
+def policy_alone(actor: Path = SHIPPED_ACTOR) -> Path:
+    """A copy of the ONNX ``actor`` whose ``mrta.scenario`` metadata has the safety layers off:
+    the network alone, as it trained (``PolicyRunner`` on it commands the policy's own actions)."""
+    import json
+    import tempfile
+
+    import onnx
+
+    model = onnx.load(str(actor))
+    for prop in model.metadata_props:
+        if prop.key == "mrta.scenario":
+            spec = json.loads(prop.value)
+            spec["robots"].update(dict.fromkeys(LAYER_KEYS), mover_shield_tracks="simulator")
+            prop.value = json.dumps(spec)
+    out = Path(tempfile.mkdtemp(prefix="mrta-alone-")) / actor.name
+    atexit.register(shutil.rmtree, out.parent, True)
+    onnx.save(model, str(out))
+    return out
+
 
 MID = 8  # the action bin that maps to 0 (17 bins)
 MAX = 16  # the action bin that maps to +1

@@ -13,11 +13,13 @@ import torch
 
 ort = pytest.importorskip("onnxruntime")
 
+from conftest import policy_alone  # noqa: E402
+
 from mrta.deploy import LaserScan, PolicyRunner, ScanResampler  # noqa: E402
 from mrta.envs import make_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-ACTOR = ROOT / "pretrained" / "mrta_full_task_actor.onnx"
+ACTOR = policy_alone()  # the shipped actor with its default safety layers off: each test names the layers it runs
 
 
 def lds01(ranges: np.ndarray, range_max: float) -> LaserScan:
@@ -126,13 +128,13 @@ def test_runner_reads_any_beam_count_and_angle_convention(episodes):
 
 def smoke_actor(tmp_path_factory, override: str) -> Path:
     """A policy of two smoke iterations on the full scene with one observation ``override``
-    (``env.overrides.observation.KEY=VALUE``), exported as ONNX."""
+    (``env.overrides.observation.KEY=VALUE``), exported as ONNX without safety layers."""
     from mrta.eval.export import export
     from mrta.train.cli import main as train_main
 
     root = tmp_path_factory.mktemp("actor")
     assert train_main(["preset=smoke", f"runs_dir={root}", "exp_name=a", "env.scenario=full",
-                       f"env.overrides.observation.{override}", "collector.total_frames=256"]) == 0
+                       f"env.overrides.observation.{override}", "collector.total_frames=256", "env.deploy={}"]) == 0
     return export(root / "a" / "checkpoints" / "last.pt", "onnx", root / "actor.onnx")
 
 

@@ -307,7 +307,35 @@ def test_shipped_checkpoint_runs_on_the_full_task(tmp_path):
     assert eval_main(args) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["episodes"] == 2 and 0.0 <= report["goal_rate"] <= 1.0
-    assert report["reverse_fraction"] in (0.0, None)  # forward-only bins
+    # by default under the checkpoint's env.deploy: the four layers, the shield on scan tracks
+    assert report["layers"] == {"stall_recovery": 1.5, "held_goal_margin": 0.01, "mover_shield": 1.0,
+                                "mover_shield_tracks": "scan", "stop_distance": 0.005}
+    assert "layers={" in (out / "report.md").read_text()
+    alone = tmp_path / "alone"
+    assert eval_main([*args[:-2], f"out={alone}", "progress_bar=false", "deploy=false"]) == 0
+    report = json.loads((alone / "report.json").read_text())
+    assert report["layers"] == {} and report["reverse_fraction"] in (0.0, None)  # forward-only bins
+    assert "layers=none" in (alone / "report.md").read_text()
+
+
+def test_deploy_overrides_are_the_exported_scenario_and_not_trainings(tmp_path):
+    """env.deploy reaches the ONNX actor's scenario (so PolicyRunner runs the layers by default),
+    never the training scenario; the paper preset deploys its policy alone."""
+    from mrta.deploy import PolicyRunner
+    from mrta.eval.export import export
+    from mrta.train.config import deploy_overrides, load_train_config
+
+    cfg = load_train_config(["preset=smoke", f"runs_dir={tmp_path}", "env.deploy.robots.mover_shield=0.7"])
+    assert "mover_shield" not in cfg.env.overrides.get("robots", {})
+    assert deploy_overrides(cfg)["robots"]["mover_shield"] == 0.7
+    assert deploy_overrides(cfg)["episode"] == cfg.env.overrides["episode"]
+    assert load_train_config(["preset=paper"]).env.deploy == {}
+    assert load_train_config(["preset=smoke", "env.deploy={}"]).env.deploy == {}  # an empty mapping clears it
+    ckpt = Path(__file__).parents[1] / "pretrained" / "mrta_full_task.pt"
+    runner = PolicyRunner(export(ckpt, "onnx", tmp_path / "actor.onnx"))
+    r = runner.spec["robots"]
+    assert (r["mover_shield"], r["mover_shield_tracks"], r["stop_distance"]) == (1.0, "scan", 0.005)
+    assert runner.mover_shield == 1.0 and runner.reads_tracks is False  # its own scan tracks: no movers= needed
 
 
 def test_shipped_onnx_actor_answers_with_two_bins():

@@ -2,12 +2,11 @@
 of a goal another robot holds."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from conftest import MAX, MID, empty_env, place, step
+from conftest import MAX, MID, empty_env, place, policy_alone, step
 
 from mrta.deploy import LaserScan, PolicyRunner
 from mrta.deploy.runner import monitor_speed as monitor_one
@@ -15,7 +14,7 @@ from mrta.deploy.runner import open_actor, read_scenario
 from mrta.envs.actions import held_goal_speed
 from mrta.envs.scenario import ScenarioError, load_scenario
 
-ACTOR = Path(__file__).resolve().parents[1] / "pretrained" / "mrta_full_task_actor.onnx"
+ACTOR = policy_alone()  # the shipped actor with its default safety layers off: each test names the layers it runs
 GOAL = (2.5, 2.5)
 
 

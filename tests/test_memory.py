@@ -125,7 +125,7 @@ def test_the_exported_recurrent_actor_drives_as_the_policy_in_the_simulator(tmp_
 
     args = ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=gru", "model.memory=gru", "env.scenario=full",
             "env.overrides.observation.lidar_bins=90", "env.num_envs=4", "collector.frames_per_batch=128",
-            "collector.total_frames=128"]
+            "collector.total_frames=128", "env.deploy={}"]  # no layers: the runner commands the policy's bins
     assert main(args) == 0
     ckpt = tmp_path / "gru" / "checkpoints" / "last.pt"
     out = tmp_path / f"actor.{fmt}"

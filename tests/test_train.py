@@ -188,6 +188,7 @@ def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
         ("ppo.gamma=1.5", r"ppo.gamma must be in"),
         ("collector.frames_per_batch=100", r"collector.frames_per_batch must be a positive multiple"),
         ("env.overrides.robots.count=9", r"env: robots.count"),
+        ("env.deploy.robots.mover_shield_tracks=radar", r"env.deploy: robots.mover_shield_tracks"),
         ("preset=nope", r"preset 'nope'"),
         ("ppo.loss=NoSuchLoss", r"unknown loss"),
         ("justaword", r"not key=value"),

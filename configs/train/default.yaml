@@ -20,6 +20,13 @@ env:
         assigned_progress: {weight: 1.0}         # 10 x metres gained towards the goal the team's matching assigns
         obstacle: {weight: 0.2, clip_max: 0.0}   # eq. 6 as a pure penalty (below 0.49 m)
         time: {weight: 0.1}                      # -0.1 t / T_max: hurry
+  deploy:                     # scenario overrides wherever the trained policy runs outside training (eval, ONNX, robot); never in training
+    robots:                   # the safety layers under the policy, each reading only what a robot has (docs/paper-deviations.md)
+      stall_recovery: 1.5     # a robot stalled for 2 s turns in place towards open space for 1.5 s
+      held_goal_margin: 0.01  # keep 1 cm outside the tolerance of goals other robots hold
+      mover_shield: 1.0       # replace commands a tracked mover, extrapolated 1 s, would run into
+      mover_shield_tracks: scan  # the shield's movers: each robot's own tracks from its scans
+      stop_distance: 0.005    # collision monitor: linear speed capped 5 mm short of the scan's returns
   num_envs: 512               # arenas per environment (32 steps each per batch)
   compile: true               # torch.compile the simulator (seconds once per process)
 collector:

@@ -8,6 +8,7 @@ device: cpu                   # cpu | cuda[:N]
 env:
   scenario: paper             # the full task with O_c 75x4x4, O_o 75x3x4x4, O_l 75x2x360
   overrides: {}               # scenario overrides
+  deploy: {}                  # no layers outside training: the paper's policy alone
   num_envs: 16                # arenas (the paper ran one Gazebo world)
   compile: true               # torch.compile the simulator
 collector:

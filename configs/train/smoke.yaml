@@ -8,6 +8,13 @@ device: cpu                   # cpu | cuda[:N]
 env:
   scenario: single            # one robot, one goal, empty arena
   overrides: {episode: {t_max: 2.0}}  # 20-step episodes, so a smoke run sees episodes end
+  deploy:                     # scenario overrides wherever the trained policy runs outside training (eval, ONNX, robot); never in training
+    robots:                   # the safety layers under the policy, each reading only what a robot has (docs/paper-deviations.md)
+      stall_recovery: 1.5     # a robot stalled for 2 s turns in place towards open space for 1.5 s
+      held_goal_margin: 0.01  # keep 1 cm outside the tolerance of goals other robots hold
+      mover_shield: 1.0       # replace commands a tracked mover, extrapolated 1 s, would run into
+      mover_shield_tracks: scan  # the shield's movers: each robot's own tracks from its scans
+      stop_distance: 0.005    # collision monitor: linear speed capped 5 mm short of the scan's returns
   num_envs: 8                 # arenas
   compile: false              # no compilation: the run is too short to pay for it
 collector:

@@ -52,6 +52,9 @@ class EvalConfig:
     on validation episodes (TUNED)."""
     checkpoint: str | None = None
     """A training checkpoint (.pt); required for policy=checkpoint."""
+    deploy: bool = True
+    """policy=checkpoint: run it under its env.deploy overrides (by default the safety layers under
+    the policy, mrta/train/config.py); false: the policy alone, as it trained."""
     episodes: int = 100
     """Episodes to run (all arenas together)."""
     seed: int = 12345
@@ -162,9 +165,10 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
     policy = None
     if cfg.policy == "checkpoint":
         from mrta.train.checkpoint import load_policy
+        from mrta.train.config import deploy_overrides
 
         policy, train_cfg, shapes = load_policy(cfg.checkpoint)
-        overrides = dict(train_cfg.env.overrides)
+        overrides = deploy_overrides(train_cfg) if cfg.deploy else dict(train_cfg.env.overrides)
     overrides = merge(overrides, stage_overrides(cfg))
     overrides = merge(overrides, cfg.overrides)
     overrides = merge(overrides, PROTOCOLS[cfg.protocol])
@@ -185,6 +189,19 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
                 f"{to_dict(shapes)}: use a scenario with the same robot/goal slots, lidar bins and history"
             )
     return env, policy
+
+
+LAYER_KEYS = ("stall_recovery", "held_goal_margin", "mover_shield", "mover_shield_tracks", "stop_distance")
+
+
+def layers(spec) -> dict[str, Any]:
+    """The safety layers the episodes ran under (``robots.*`` keys; the shield's tracks only with
+    the shield on)."""
+    r = spec.robots
+    out = {k: getattr(r, k) for k in LAYER_KEYS if getattr(r, k) is not None}
+    if r.mover_shield is None:
+        out.pop("mover_shield_tracks")
+    return out
 
 
 def _fmt(v: Any) -> str:
@@ -213,6 +230,7 @@ def markdown(report: dict[str, Any]) -> str:
     where = f"scenario={c['scenario']}" + (f" stage={c['stage']} ({c['curriculum']})" if c["stage"] else "")
     how = f" info={c['info']} quantize={c['quantize']}" if c["policy"] in BEHAVIORS else ""
     extra = f" overrides={json.dumps(c['overrides'], sort_keys=True)}" if c.get("overrides") else ""
+    extra += " layers=" + (json.dumps(report["layers"], sort_keys=True) if report.get("layers") else "none")
     lines = [f"# Evaluation: policy={c['policy']}{how} {where} protocol={c['protocol']} seed={c['seed']} "
              f"backend={c['backend']}{extra}", ""]
     lines += ["| metric | value |", "| --- | ---: |"]
@@ -250,6 +268,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
                           record_episodes=cfg.gif_episodes, progress=cfg.progress_bar)
     report = {"config": to_dict(cfg), **summarize(result.episodes, wall_seconds=result.wall_seconds, seed=cfg.seed)}
+    report["layers"] = layers(env.spec)
     if cfg.policy in BEHAVIORS:
         report["navground_params"] = to_dict(navground_params(cfg))
     report["inference_ms_per_action"] = result.inference_ms_per_action

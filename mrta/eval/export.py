@@ -121,15 +121,17 @@ class ExportConfig:
 
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
-    """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy was
-    trained for as ``mrta.scenario`` metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
+    """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy runs in
+    (its training scenario with ``env.deploy`` on top: the safety layers) as ``mrta.scenario``
+    metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
     from mrta.envs import load_scenario
     from mrta.train.checkpoint import load_model
+    from mrta.train.config import deploy_overrides
 
     out = Path(out)
     model, cfg, _ = load_model(checkpoint)
     actor = inference_actor(model)
-    scenario = load_scenario(cfg.env.scenario, **cfg.env.overrides)
+    scenario = load_scenario(cfg.env.scenario, **deploy_overrides(cfg))
     inputs = example_inputs(actor.encoder.shapes, (1,))
     output_names = OUTPUT_NAMES
     if actor.rnn is not None:

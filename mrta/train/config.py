@@ -38,6 +38,16 @@ class EnvConfig:
     ``assigned_progress``) plus obstacle and time penalties: the paper's eq. 4-6 pay a
     positive reward every step, so hovering near a goal beats reaching it (the paper preset
     keeps them)."""
+    deploy: dict[str, Any] = field(default_factory=lambda: {
+        "robots": {"stop_distance": 0.005, "mover_shield": 1.0, "mover_shield_tracks": "scan",
+                   "stall_recovery": 1.5, "held_goal_margin": 0.01},
+    })
+    """Scenario overrides on top of ``overrides`` wherever the trained policy runs outside training:
+    scripts/eval.py (``deploy=false``: without them), the ONNX actor's scenario (scripts/export.py)
+    and so ``mrta.deploy.PolicyRunner`` and replay_bag; training and its validation never apply
+    them. By default the four safety layers under the policy (mrta/envs/layers.py), each reading
+    only what a robot has: a stall recovery, a keep-out around goals others hold, a mover shield
+    on the robot's own tracks from its scans, a 5 mm collision monitor (docs/paper-deviations.md)."""
     num_envs: int = 512
     """Arenas per environment (per collector worker)."""
     compile: bool = True
@@ -187,7 +197,7 @@ class TrainConfig:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     eval: ValidationConfig = field(default_factory=ValidationConfig)
     """Periodic validation on the target task (env.scenario and env.overrides, new goals every
-    episode), logged as eval/*."""
+    episode; the policy alone, without env.deploy), logged as eval/*."""
 
 
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -256,6 +266,10 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         load_scenario(cfg.env.scenario, **cfg.env.overrides)
     except ConfigError as e:
         raise ConfigError(f"env: {e}") from None
+    try:
+        load_scenario(cfg.env.scenario, **deploy_overrides(cfg))
+    except ConfigError as e:
+        raise ConfigError(f"env.deploy: {e}") from None
     if cfg.curriculum != "none":
         from mrta.curriculum import load_curriculum
 
@@ -280,6 +294,12 @@ def env_overrides(cfg: TrainConfig) -> dict[str, Any]:
 
     base = load_scenario(cfg.env.scenario, **cfg.env.overrides)
     return merge(dict(cfg.env.overrides), slot_overrides(load_curriculum(cfg.curriculum), base))
+
+
+def deploy_overrides(cfg: TrainConfig) -> dict[str, Any]:
+    """The scenario overrides the trained policy runs under outside training: ``env.overrides``
+    with ``env.deploy`` on top."""
+    return merge(dict(cfg.env.overrides), cfg.env.deploy)
 
 
 def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:

@@ -49,6 +49,8 @@ class QuickEvalConfig:
     """Another scenario than the checkpoint's (same slots, lidar bins and history)."""
     sample: bool = False
     """Sample actions instead of the most probable bin of each head."""
+    deploy: bool = True
+    """Under the checkpoint's env.deploy overrides (the safety layers by default); false: the policy alone."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"episodes={cfg.episodes} must be a multiple of num_envs={cfg.num_envs}")
         scenario = cfg.scenario or load_model(cfg.checkpoint)[1].env.scenario
         run = load_eval_config({"checkpoint": cfg.checkpoint, "episodes": cfg.episodes, "seed": cfg.seed,
-                                "num_envs": cfg.num_envs, "scenario": scenario, "sample": cfg.sample})
+                                "num_envs": cfg.num_envs, "scenario": scenario, "sample": cfg.sample, "deploy": cfg.deploy})
         env, policy = build_run(run)
         report = evaluate(policy, env, episodes=run.episodes, seed=run.seed, sample=run.sample)
         env.close()

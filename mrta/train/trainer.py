@@ -446,8 +446,8 @@ class Trainer:
     @PER_HEAD_LOG_PROBS
     def validate(self) -> dict[str, float]:
         """Deterministic episodes of the current policy, in float32, on the validation seed, on the
-        target task (``env.scenario`` with ``env.overrides``, new goals every episode), through
-        the evaluation harness; ``eval/*`` metrics."""
+        target task (``env.scenario`` with ``env.overrides``, new goals every episode; the policy
+        alone, without ``env.deploy``), through the evaluation harness; ``eval/*`` metrics."""
         from mrta.eval.metrics import summarize
         from mrta.eval.runner import PROTOCOLS, run_episodes
 
