@@ -103,6 +103,20 @@ def test_hungarian_reaches_every_goal_in_an_empty_arena():
     assert s["allocation_optimality"] == pytest.approx(1.0, abs=0.05)
 
 
+def test_harness_spawns_each_episode_once_and_leaves_finished_arenas_be(monkeypatch):
+    """An arena that has run all its episodes is not restarted (a spawn per episode, no more),
+    and each episode's layout comes from its own seed, whatever the arenas finish at."""
+    from mrta.eval import runner
+
+    env = make_env("single", num_envs=4, episode={"t_max": 1.0}, goals={"resample": "every_episode"})
+    seeds = []
+    reset = runner._reset_arena
+    monkeypatch.setattr(runner, "_reset_arena", lambda env, td, arena, seed: (seeds.append(seed), reset(env, td, arena, seed))[1])
+    result = run_episodes(env, make_baseline("random", env.spec, seed=0), episodes=8, seed=3)
+    assert [ep.index for ep in result.episodes] == list(range(8))
+    assert sorted(seeds) == sorted(ep.layout_seed for ep in result.episodes)  # 8 spawns for 8 episodes
+
+
 def test_hungarian_assigns_distinct_goals():
     env = make_env("full", num_envs=3, static_obstacles={"circles": 0, "boxes": 0}, moving_obstacles={"count": 0})
     td = env.reset()

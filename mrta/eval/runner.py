@@ -193,13 +193,14 @@ def run_episodes(
                 if bar is not None:
                     bar.update(1)
             td = step_mdp(out)
-            if done.any():
-                for i in np.nonzero(done)[0]:
+            restart = np.nonzero(done & (counts < per_arena))[0]  # an arena with all its episodes stays as it ended
+            if len(restart):
+                for i in restart:
                     td = _reset_arena(env, td, int(i), episode_seed(seed, int(counts[i]) * B + int(i)))
                 snap = _np(env.snapshot())
-                for i in np.nonzero(done)[0]:
+                for i in restart:
                     bufs[i] = fresh(i, snap)
-                if record_episodes and done[0] and counts[0] < record_episodes:
+                if record_episodes and 0 in restart and counts[0] < record_episodes:
                     frames.append(env.render(0, size=frame_size))
                     frame_ep.append(int(counts[0]))
     wall = time.perf_counter() - t_start
