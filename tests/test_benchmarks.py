@@ -47,3 +47,12 @@ def test_bench_lidar_conv_times_both_paths():
     assert set(rows) == {"update", "forward"}, out.stdout
     assert all(float(v) > 0 for r in rows.values() for v in r[:2]), out.stdout
     assert lines[-1].startswith("host CPU steal:"), out.stdout
+
+
+def test_bench_runner_times_the_robot_step_alone_and_with_the_default_layers():
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_runner.py"), "--steps", "20", "--warmup", "2"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rows = [line.split("|")[1:-1] for line in out.stdout.splitlines()[2:]]
+    assert [r[0].strip().split(":")[0] for r in rows] == ["the network alone", "the default"], out.stdout
+    assert all(0 < float(r[1]) <= float(r[2]) for r in rows), out.stdout
