@@ -6,12 +6,13 @@ rclpy, sensor_msgs, nav_msgs and geometry_msgs; pip cannot install them).
 
 Subscribes to this robot's ``/<ns>/scan``, every team-mate's ``/<ns>/odom`` (poses in one shared
 frame) and ``/goals`` (``geometry_msgs/PoseArray``), and, for a policy trained with
-``observation.movers`` or run with ``--mover-shield``, the moving obstacles' tracks on
+``observation.movers`` or with the mover shield on the simulator's tracks, the moving obstacles' tracks on
 ``/<ns>/tracked_obstacles`` (``--tracks``;
 ``obstacle_detector/Obstacles`` from the obstacle_detector package's tracker, with its
 ``frame_id`` the poses' frame); every control period (0.1 s) it publishes ``/<ns>/cmd_vel``,
-through the collision monitor (``--stop-distance 0.005``) and the mover shield (``--mover-shield
-1.0``) when asked (both default to the policy's scenario, off for the shipped one).
+through the safety layers of the policy's scenario (for the shipped actor the four of its
+``env.deploy``, the mover shield on the robot's own scan tracks: no tracks topic needed);
+``--stop-distance``, ``--mover-shield`` and the like replace single values.
 All logic lives in ``mrta.deploy`` (``PolicyRunner`` and the message readers ``scan_of``,
 ``pose_of``, ``goals_of``, ``tracks_of``), which the
 tests cover; this file only moves messages. The first command after ``/goals`` arrives starts

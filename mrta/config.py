@@ -98,11 +98,10 @@ def _conflict(flat: dict[str, Any], key: str) -> typing.NoReturn:
 
 
 def merge(base: dict[str, Any], over: dict[str, Any], replace: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``over`` on top of ``base``, recursively; mappings under a key in ``replace``, and empty ones
-    (``env.deploy={}`` clears it), are replaced whole."""
+    """``over`` on top of ``base``, recursively; mappings under a key in ``replace`` are replaced whole."""
     out = dict(base)
     for k, v in over.items():
-        if isinstance(v, dict) and v and isinstance(out.get(k), dict) and k not in replace:
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and k not in replace:
             out[k] = merge(out[k], v, replace)
         else:
             out[k] = v

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 ort = pytest.importorskip("onnxruntime")
+pytest.importorskip("onnx")  # policy_alone() writes the shipped actor's copy without layers
 
 from conftest import policy_alone  # noqa: E402
 
@@ -357,25 +358,32 @@ def test_runner_applies_the_mover_shield_to_tracked_movers():
         PolicyRunner(ACTOR, mover_shield=0.0)
 
 
+def mover_ahead_scans(steps: int) -> list[LaserScan]:
+    """LDS-01 scans of a robot held at (1, 1) heading +x, a mover of radius 0.2 coming at it
+    from 0.8 m ahead at 0.2 m/s, nothing else in the arena."""
+    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
+
+    a, none, out = beam_angles(360), torch.zeros(1, 0, 2), []
+    for t in range(steps):
+        mover = torch.tensor([[[1.8 - 0.02 * t, 1.0]]])
+        ranges = cast_rays(torch.tensor([[[1.0, 1.0]]]), torch.zeros(1, 1), Circles(mover, torch.tensor([[0.2]]),
+                           torch.ones(1, 1, 1, dtype=torch.bool)), Boxes(none, none, torch.zeros(1, 0),
+                           torch.zeros(1, 0, dtype=torch.bool)), torch.ones(1, 1, dtype=torch.bool),
+                           torch.tensor([5.0]), Beams(a.cos(), a.sin(), 0.12, 3.5))[0, 0].numpy()
+        out.append(lds01(ranges, 3.5))
+    return out
+
+
 def test_runner_shield_on_its_own_scan_tracks_needs_no_movers():
     from mrta.deploy.runner import open_actor, read_scenario
-    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
 
     spec = read_scenario(open_actor(ACTOR))
     plain = PolicyRunner(ACTOR, scenario=spec)
     own = PolicyRunner(ACTOR, mover_shield=1.0, mover_shield_tracks="scan")
     assert not own.reads_tracks and own.own_tracks is not None
     poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
-    a = beam_angles(360)
-    none = torch.zeros(1, 0, 2)
     changed = 0
-    for t in range(20):  # a mover ahead coming at 0.2 m/s, the robot held at its pose
-        mover = torch.tensor([[[1.8 - 0.02 * t, 1.0]]])
-        ranges = cast_rays(torch.tensor([[[1.0, 1.0]]]), torch.zeros(1, 1), Circles(mover, torch.tensor([[0.2]]),
-                           torch.ones(1, 1, 1, dtype=torch.bool)), Boxes(none, none, torch.zeros(1, 0),
-                           torch.zeros(1, 0, dtype=torch.bool)), torch.ones(1, 1, dtype=torch.bool),
-                           torch.tensor([5.0]), Beams(a.cos(), a.sin(), 0.12, 3.5))[0, 0].numpy()
-        scan = lds01(ranges, 3.5)
+    for t, scan in enumerate(mover_ahead_scans(20)):
         first = (plain.reset if t == 0 else plain.act)(scan, poses, goals)
         second = (own.reset if t == 0 else own.act)(scan, poses, goals)  # no movers= needed
         changed += first != second
@@ -385,6 +393,38 @@ def test_runner_shield_on_its_own_scan_tracks_needs_no_movers():
     assert np.allclose(own.tracks[:, 2:4].mean(0), [-0.2, 0.0], atol=0.05)
     with pytest.raises(ValueError, match="mover_shield_tracks must be simulator or scan"):
         PolicyRunner(ACTOR, mover_shield=1.0, mover_shield_tracks="lidar")
+
+
+def test_shipped_actor_runs_its_default_layers_with_no_arguments_and_no_movers():
+    """``PolicyRunner(shipped)`` is the network under the four layers of its ``env.deploy``, the
+    shield on its own scan tracks: the same commands as the explicit arguments, without movers."""
+    from conftest import SHIPPED_ACTOR
+
+    default = PolicyRunner(SHIPPED_ACTOR, robot=0)
+    explicit = PolicyRunner(ACTOR, robot=0, stop_distance=0.005, mover_shield=1.0, stall_recovery=1.5,
+                            held_goal_margin=0.01, mover_shield_tracks="scan")
+    alone = PolicyRunner(ACTOR, robot=0)
+    assert not default.reads_tracks and default.own_tracks is not None
+    poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
+    changed = 0
+    for t, scan in enumerate(mover_ahead_scans(20)):
+        out = [(r.reset if t == 0 else r.act)(scan, poses, goals) for r in (default, explicit, alone)]
+        assert out[0] == out[1], f"step {t}"
+        changed += out[0] != out[2]
+    assert changed > 0  # the shield acted
+
+
+def test_own_scan_tracks_with_nothing_in_view():
+    """A scan without a candidate segment (nothing returns, or one return alone) leaves every
+    track coasting and reports none."""
+    from mrta.deploy.tracks import ScanTracks
+
+    angles = np.arange(90) * (2 * math.pi / 90)
+    tracks = ScanTracks(0.2, angles, 3.5, 0.1)
+    lone = np.full(90, 3.5)
+    lone[10] = 1.0
+    for ranges in (np.full(90, 3.5), np.zeros(90), lone, np.full(90, 3.5)):
+        assert tracks(np.array([1.0, 1.0]), 0.0, ranges, np.array([[1.0, 1.0]])).shape == (0, 5)
 
 
 def test_replay_bag_applies_the_monitor_and_the_shield(tmp_path, episodes):

@@ -104,17 +104,23 @@ def test_hungarian_reaches_every_goal_in_an_empty_arena():
 
 
 def test_harness_spawns_each_episode_once_and_leaves_finished_arenas_be(monkeypatch):
-    """An arena that has run all its episodes is not restarted (a spawn per episode, no more),
-    and each episode's layout comes from its own seed, whatever the arenas finish at."""
+    """An arena that has run all its episodes is not restarted (a spawn per episode, no more)
+    while the others go on, and their episodes are those one arena alone runs."""
     from mrta.eval import runner
 
-    env = make_env("single", num_envs=4, episode={"t_max": 1.0}, goals={"resample": "every_episode"})
-    seeds = []
-    reset = runner._reset_arena
-    monkeypatch.setattr(runner, "_reset_arena", lambda env, td, arena, seed: (seeds.append(seed), reset(env, td, arena, seed))[1])
-    result = run_episodes(env, make_baseline("random", env.spec, seed=0), episodes=8, seed=3)
-    assert [ep.index for ep in result.episodes] == list(range(8))
-    assert sorted(seeds) == sorted(ep.layout_seed for ep in result.episodes)  # 8 spawns for 8 episodes
+    def run(num_envs: int) -> tuple[list, list[int]]:
+        env = make_env("single", num_envs=num_envs, episode={"t_max": 20.0}, goals={"resample": "every_episode"})
+        seeds = []
+        reset = runner._reset_arena
+        monkeypatch.setattr(runner, "_reset_arena", lambda env, td, arena, seed: (seeds.append(seed),
+                                                                                  reset(env, td, arena, seed))[1])
+        return run_episodes(env, make_baseline("hungarian", env.spec), episodes=8, seed=3).episodes, seeds
+
+    together, seeds = run(4)
+    durations = [ep.duration for ep in together]
+    assert len(seeds) == 8 and len(set(durations)) > 1  # arenas finish at different steps
+    alone, _ = run(1)
+    assert [(ep.success, ep.duration) for ep in together] == [(ep.success, ep.duration) for ep in alone]
 
 
 def test_hungarian_assigns_distinct_goals():
@@ -336,15 +342,20 @@ def test_deploy_overrides_are_the_exported_scenario_and_not_trainings(tmp_path):
     """env.deploy reaches the ONNX actor's scenario (so PolicyRunner runs the layers by default),
     never the training scenario; the paper preset deploys its policy alone."""
     from mrta.deploy import PolicyRunner
+    from mrta.envs import load_scenario
     from mrta.eval.export import export
-    from mrta.train.config import deploy_overrides, load_train_config
+    from mrta.train.config import deploy_overrides, env_overrides, load_train_config
 
-    cfg = load_train_config(["preset=smoke", f"runs_dir={tmp_path}", "env.deploy.robots.mover_shield=0.7"])
-    assert "mover_shield" not in cfg.env.overrides.get("robots", {})
-    assert deploy_overrides(cfg)["robots"]["mover_shield"] == 0.7
-    assert deploy_overrides(cfg)["episode"] == cfg.env.overrides["episode"]
+    cfg = load_train_config(["preset=smoke", f"runs_dir={tmp_path}", "env.deploy.robots.mover_shield=0.7",
+                             "env.overrides.robots.stop_distance=0.02"])
+    trained = load_scenario(cfg.env.scenario, **env_overrides(cfg)).robots  # what the trainer builds
+    deployed = load_scenario(cfg.env.scenario, **deploy_overrides(cfg)).robots
+    assert (trained.mover_shield, trained.stall_recovery, trained.stop_distance) == (None, None, 0.02)
+    assert (deployed.mover_shield, deployed.stall_recovery, deployed.mover_shield_tracks) == (0.7, 1.5, "scan")
+    assert deployed.stop_distance == 0.02  # a layer the policy trained under stays as it learned
     assert load_train_config(["preset=paper"]).env.deploy == {}
-    assert load_train_config(["preset=smoke", "env.deploy={}"]).env.deploy == {}  # an empty mapping clears it
+    cleared = load_train_config(["preset=smoke", "env.deploy={}"])
+    assert cleared.env.deploy == {} and cleared.env.overrides == load_train_config(["preset=smoke"]).env.overrides
     ckpt = Path(__file__).parents[1] / "pretrained" / "mrta_full_task.pt"
     runner = PolicyRunner(export(ckpt, "onnx", tmp_path / "actor.onnx"))
     r = runner.spec["robots"]

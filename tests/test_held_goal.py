@@ -14,7 +14,6 @@ from mrta.deploy.runner import open_actor, read_scenario
 from mrta.envs.actions import held_goal_speed
 from mrta.envs.scenario import ScenarioError, load_scenario
 
-ACTOR = policy_alone()  # the shipped actor with its default safety layers off: each test names the layers it runs
 GOAL = (2.5, 2.5)
 
 
@@ -57,6 +56,8 @@ def test_the_owner_and_a_robot_already_inside_are_not_held_back():
 
 
 def test_runner_applies_the_keep_out_as_the_simulator():
+    pytest.importorskip("onnx")
+    ACTOR = policy_alone()  # the shipped actor with its default layers off: the keep-out alone
     spec = read_scenario(open_actor(ACTOR))
     empty = LaserScan(np.zeros(360), angle_min=0.0, angle_increment=2 * math.pi / 360, range_min=0.12, range_max=3.5)
     # robot 1 parks on goal 0 at once; robot 0 has goal 0 straight ahead, 5 mm short of the keep-out

@@ -250,16 +250,17 @@ class PolicyRunner:
     Args:
         onnx_path: an actor written by ``scripts/export.py format=onnx``.
         robot: this robot's slot among the poses passed to ``reset`` and ``act``.
-        scenario: the scenario dict, if the file has no ``mrta.scenario`` metadata.
+        scenario: the scenario dict instead of the file's ``mrta.scenario`` metadata (which
+            carries the checkpoint's ``env.deploy`` layers; the layer keys null: the network alone).
         stop_distance: a collision-monitor margin (m, > 0) instead of the scenario's
-            ``robots.stop_distance`` (None: the scenario's, which is off unless it was trained with one).
+            ``robots.stop_distance`` (None: the scenario's).
         mover_shield: a mover-shield horizon (s, > 0) instead of the scenario's
-            ``robots.mover_shield`` (None: the scenario's, off by default); ``act`` then needs the
-            tracked ``movers``.
+            ``robots.mover_shield`` (None: the scenario's); on the simulator's tracks ``act`` then
+            needs the tracked ``movers``.
         stall_recovery: a stall-recovery turn time (s, > 0) instead of the scenario's
-            ``robots.stall_recovery`` (None: the scenario's, off by default).
+            ``robots.stall_recovery`` (None: the scenario's).
         held_goal_margin: a held-goal keep-out margin (m, > 0) instead of the scenario's
-            ``robots.held_goal_margin`` (None: the scenario's, off by default).
+            ``robots.held_goal_margin`` (None: the scenario's).
         mover_shield_tracks: ``"scan"``: the mover shield reads the robot's own tracks from its
             scans (``mrta.deploy.tracks.ScanTracks``) and ``act`` needs no ``movers`` for it;
             ``"simulator"``: it reads ``movers``. None: the scenario's ``robots.mover_shield_tracks``.

@@ -122,7 +122,7 @@ class ExportConfig:
 
 def export(checkpoint: str | Path, fmt: str, out: str | Path) -> Path:
     """Write the actor of ``checkpoint``; an ONNX file carries the scenario the policy runs in
-    (its training scenario with ``env.deploy`` on top: the safety layers) as ``mrta.scenario``
+    (its training scenario plus ``env.deploy``: the safety layers) as ``mrta.scenario``
     metadata (JSON), which ``mrta.deploy.PolicyRunner`` reads."""
     from mrta.envs import load_scenario
     from mrta.train.checkpoint import load_model

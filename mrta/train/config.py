@@ -42,12 +42,14 @@ class EnvConfig:
         "robots": {"stop_distance": 0.005, "mover_shield": 1.0, "mover_shield_tracks": "scan",
                    "stall_recovery": 1.5, "held_goal_margin": 0.01},
     })
-    """Scenario overrides on top of ``overrides`` wherever the trained policy runs outside training:
-    scripts/eval.py (``deploy=false``: without them), the ONNX actor's scenario (scripts/export.py)
-    and so ``mrta.deploy.PolicyRunner`` and replay_bag; training and its validation never apply
-    them. By default the four safety layers under the policy (mrta/envs/layers.py), each reading
-    only what a robot has: a stall recovery, a keep-out around goals others hold, a mover shield
-    on the robot's own tracks from its scans, a 5 mm collision monitor (docs/paper-deviations.md)."""
+    """Scenario overrides for wherever the trained policy runs outside training: scripts/eval.py
+    (``deploy=false``: without them), the ONNX actor's scenario (scripts/export.py) and so
+    ``mrta.deploy.PolicyRunner`` and replay_bag; training and its validation never apply them. A
+    key ``overrides`` also sets keeps the training value. By default the four safety layers under
+    the policy (mrta/envs/layers.py), each reading only what a robot has: a stall recovery, a
+    keep-out around goals others hold, a mover shield on the robot's own tracks from its scans, a
+    5 mm collision monitor (docs/paper-deviations.md). ``env.deploy={}``: none. A checkpoint saved
+    before this key existed takes this default."""
     num_envs: int = 512
     """Arenas per environment (per collector worker)."""
     compile: bool = True
@@ -297,9 +299,10 @@ def env_overrides(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def deploy_overrides(cfg: TrainConfig) -> dict[str, Any]:
-    """The scenario overrides the trained policy runs under outside training: ``env.overrides``
-    with ``env.deploy`` on top."""
-    return merge(dict(cfg.env.overrides), cfg.env.deploy)
+    """The scenario overrides the trained policy runs under outside training: ``env.deploy`` with
+    ``env.overrides`` on top, so a key the policy trained with keeps its value (a policy trained
+    under a layer runs under it as it learned)."""
+    return merge(dict(cfg.env.deploy), dict(cfg.env.overrides))
 
 
 def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
@@ -311,7 +314,10 @@ def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
         known = sorted(p.stem for p in TRAIN_DIR.glob("*.yaml"))
         raise ConfigError(f"preset {preset!r}: no file {path} (shipped: {known})")
     base = load_yaml(path, "preset")
-    data = merge(base, nest(flat))
+    over = nest(flat)
+    data = merge(base, over)
+    if over.get("env", {}).get("deploy") == {}:  # env.deploy={}: no layers outside training (a merge keeps the preset's)
+        data["env"]["deploy"] = {}
     return validate(build(TrainConfig, data))
 
 
