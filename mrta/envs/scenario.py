@@ -178,7 +178,8 @@ def _check_ranges(s: ScenarioSpec) -> None:
         for key, default in (("mover_shield_delay", 0.0), ("mover_shield_seen_only", False),
                              ("mover_shield_position_noise", 0.0), ("mover_shield_velocity_noise", 0.0)):
             need(getattr(s.robots, key) == default, f"robots.{key}",
-                 "plays a tracker on the simulator's movers: it does not apply with robots.mover_shield_tracks: scan")
+                 "plays a tracker on the simulator's movers: it does not apply with robots.mover_shield_tracks: scan "
+                 "(set it to simulator; a trained policy runs on scan by default: env.deploy)")
     held = s.robots.held_goal_margin
     need(held is None or (math.isfinite(held) and held > 0), "robots.held_goal_margin",
          f"must be null or a margin > 0 (m), got {held}")
