@@ -316,7 +316,8 @@ def load_train_config(args: list[str] | dict[str, Any]) -> TrainConfig:
     base = load_yaml(path, "preset")
     over = nest(flat)
     data = merge(base, over)
-    if over.get("env", {}).get("deploy") == {}:  # env.deploy={}: no layers outside training (a merge keeps the preset's)
+    env = over.get("env")
+    if isinstance(env, dict) and env.get("deploy") == {}:  # env.deploy={}: no layers outside training (a merge keeps the preset's)
         data["env"]["deploy"] = {}
     return validate(build(TrainConfig, data))
 
