@@ -23,11 +23,10 @@ import numpy as np
 import torch
 
 from mrta.deploy import LaserScan, PolicyRunner
-from mrta.deploy.runner import open_actor, read_scenario
+from mrta.deploy.runner import open_actor, read_scenario, without_layers
 from mrta.envs import make_env
 
 ACTOR = Path(__file__).resolve().parents[1] / "pretrained" / "mrta_full_task_actor.onnx"
-LAYER_KEYS = ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin")
 
 
 def recorded_inputs(steps: int) -> list[tuple[LaserScan, np.ndarray, np.ndarray]]:
@@ -73,7 +72,7 @@ def main() -> None:
     a = p.parse_args()
     inputs = recorded_inputs(a.steps + a.warmup + 1)
     spec = read_scenario(open_actor(ACTOR))
-    alone = {**spec, "robots": {**spec["robots"], **dict.fromkeys(LAYER_KEYS)}}
+    alone = without_layers(spec)
     print("| runner | act median (ms) | 95th percentile (ms) |")
     print("| --- | ---: | ---: |")
     for name, scenario in (("the network alone", alone), ("the default: four layers, shield on its own scan tracks", spec)):

@@ -23,7 +23,6 @@ import torch  # noqa: E402
 from mrta.envs import MultiRobotEnv, load_scenario  # noqa: E402
 
 SHIPPED_ACTOR = Path(__file__).resolve().parents[1] / "pretrained" / "mrta_full_task_actor.onnx"
-LAYER_KEYS = ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin")
 
 
 @functools.cache
@@ -35,12 +34,12 @@ def policy_alone(actor: Path = SHIPPED_ACTOR) -> Path:
 
     import onnx
 
+    from mrta.deploy.runner import without_layers
+
     model = onnx.load(str(actor))
     for prop in model.metadata_props:
         if prop.key == "mrta.scenario":
-            spec = json.loads(prop.value)
-            spec["robots"].update(dict.fromkeys(LAYER_KEYS), mover_shield_tracks="simulator")
-            prop.value = json.dumps(spec)
+            prop.value = json.dumps(without_layers(json.loads(prop.value)))
     out = Path(tempfile.mkdtemp(prefix="mrta-alone-")) / actor.name
     atexit.register(shutil.rmtree, out.parent, True)
     onnx.save(model, str(out))

@@ -57,6 +57,16 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return np.remainder(a + math.pi, 2 * math.pi) - math.pi
 
 
+LAYER_KEYS = ("stall_recovery", "held_goal_margin", "mover_shield", "stop_distance")
+"""The scenario's ``robots`` keys of the safety layers under the policy, in the order they act
+(each off when null)."""
+
+
+def without_layers(spec: dict[str, Any]) -> dict[str, Any]:
+    """The scenario dict ``spec`` with its safety layers off: the network alone, as it trained."""
+    return {**spec, "robots": {**spec["robots"], **dict.fromkeys(LAYER_KEYS), "mover_shield_tracks": "simulator"}}
+
+
 def read_scenario(session) -> dict[str, Any]:
     """The ``mrta.scenario`` metadata of an exported actor's ``onnxruntime.InferenceSession``
     (a ``ScenarioSpec`` as a dict)."""

@@ -191,16 +191,15 @@ def build_run(cfg: EvalConfig, backend: str | None = None):
     return env, policy
 
 
-LAYER_KEYS = ("stall_recovery", "held_goal_margin", "mover_shield", "mover_shield_tracks", "stop_distance")
-
-
 def layers(spec) -> dict[str, Any]:
     """The safety layers the episodes ran under (``robots.*`` keys; the shield's tracks only with
     the shield on)."""
+    from mrta.deploy.runner import LAYER_KEYS
+
     r = spec.robots
     out = {k: getattr(r, k) for k in LAYER_KEYS if getattr(r, k) is not None}
-    if r.mover_shield is None:
-        out.pop("mover_shield_tracks")
+    if r.mover_shield is not None:
+        out["mover_shield_tracks"] = r.mover_shield_tracks
     return out
 
 
