@@ -23,6 +23,11 @@ class ConfigError(ValueError):
     """A configuration key is unknown, of the wrong type, or out of range."""
 
 
+Seed = typing.NewType("Seed", int)
+"""A random seed field: an integer in ``[0, 2**63)``, what every generator seeded from it takes
+(torch's ``manual_seed``, NumPy's ``SeedSequence``, which the evaluation's episode seeds use)."""
+
+
 def first_line(e: BaseException) -> str:
     """The first line of ``e``'s message (its type's name if it has none): what a one-line
     error message quotes of an exception from a library."""
@@ -177,6 +182,10 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{key} must be an integer, got {value!r}")
+        return value
+    if tp is Seed:
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+            raise ConfigError(f"{key} must be an integer in [0, 2**63), got {value!r}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):

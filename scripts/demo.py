@@ -13,7 +13,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from mrta.config import ConfigError, build, cli_args, parse_overrides
+from mrta.config import ConfigError, Seed, build, cli_args, parse_overrides
 from mrta.eval.cli import main as eval_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +26,7 @@ class DemoConfig:
     """Directory for the report and pictures (replaced on the next demo run)."""
     episodes: int = 100
     """Full-task episodes."""
-    seed: int = 12345
+    seed: Seed = 12345
     """Seeds the layouts (12345: the comparison set of docs/results.md)."""
 
 
@@ -39,6 +39,8 @@ def main(argv=None) -> int:
         if "out" in opts:
             opts["out"] = str(opts["out"])  # a path YAML reads as a number or a date
         cfg = build(DemoConfig, opts)
+        if cfg.episodes < 1:
+            raise ConfigError(f"episodes must be >= 1, got {cfg.episodes}")
         out = Path(cfg.out)
         if out.exists() and not (out / MARK).is_file():
             raise ConfigError(f"out={out} exists and was not written by a demo: choose another out=")

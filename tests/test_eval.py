@@ -193,6 +193,7 @@ def test_eval_on_pymunk_reports_the_sim_to_sim_gap(tmp_path, capsys):
         (["policy=random", "curriculum=default", "stage=nope"], "has stages"),
         (["policy=random", "overrides.robots.stop_distance=0"], "robots.stop_distance must be null or > 0"),
         (["policy=random", "overrides.robots.bogus=1"], "unknown key"),
+        (["policy=random", "seed=-1"], "seed must be an integer in [0, 2**63), got -1"),
     ],
 )
 def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, args, message):
@@ -547,6 +548,7 @@ def test_quick_evaluation_is_the_harness_on_the_same_episodes(tmp_path, capsys):
     (["episodes=4"], "checkpoint=PATH is required"),
     (["checkpoint=pretrained/mrta_full_task.pt", "episodes=5", "num_envs=2"], "multiple of num_envs"),
     (["checkpoint=pretrained/mrta_full_task.pt", "epsiodes=5"], "unknown key 'epsiodes'"),
+    (["checkpoint=pretrained/mrta_full_task.pt", "seed=-3"], "seed must be an integer in [0, 2**63), got -3"),
 ])
 def test_quick_evaluation_bad_arguments_are_one_line(capsys, args, message):
     from mrta.train.evaluate import main as quick_main

@@ -23,6 +23,7 @@ from typing import Any, Literal
 
 from mrta.config import (
     ConfigError,
+    Seed,
     build,
     cli_args,
     merge,
@@ -57,7 +58,7 @@ class EvalConfig:
     the policy, mrta/train/config.py); false: the policy alone, as it trained."""
     episodes: int = 100
     """Episodes to run (all arenas together)."""
-    seed: int = 12345
+    seed: Seed = 12345
     """Seeds the layouts: the same seed gives every policy the same episodes."""
     scenario: str = "full"
     """Scenario name under configs/scenarios/ or a YAML path (full: the paper's task)."""

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mrta.config import ConfigError, build, cli_args, parse_overrides, print_result, to_dict
+from mrta.config import ConfigError, Seed, build, cli_args, parse_overrides, print_result, to_dict
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class ParityConfig:
     """Arenas compared."""
     steps: int = 100
     """Control steps (10 s at 0.1 s)."""
-    seed: int = 0
+    seed: Seed = 0
     """Seeds the episodes and the actions."""
     lidar_tolerance: float = 0.01
     """m: a beam further apart than this counts as disagreeing."""

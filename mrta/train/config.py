@@ -17,7 +17,7 @@ import yaml
 
 from mrta.collectors.ray import RayConfig
 from mrta.collectors.ray import check as check_ray
-from mrta.config import ConfigError, build, load_yaml, merge, nest, parse_overrides, to_dict
+from mrta.config import ConfigError, Seed, build, load_yaml, merge, nest, parse_overrides, to_dict
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 
@@ -160,7 +160,7 @@ class ValidationConfig:
     validation success, not the best training window."""
     episodes: int = 200
     """Validation episodes per evaluation (the same episodes every time: a fixed seed)."""
-    seed: int = VALIDATION_SEED
+    seed: Seed = VALIDATION_SEED
     """Seeds them; keep it apart from the seeds results are reported on."""
     num_envs: int = 100
     """Arenas run together (must divide episodes)."""
@@ -183,7 +183,7 @@ class TrainConfig:
     optimizer, counters or curriculum), a fine-tune. A checkpoint trained without
     ``observation.movers`` or ``observation.assignment`` starts a network that has them as the same
     policy (the trunk's mover columns, the goal layer's assigned columns zero). Ignored when the run resumes (its own checkpoint holds the weights)."""
-    seed: int = 0
+    seed: Seed = 0
     """Seeds torch, the environments and the collector."""
     device: str = "cpu"
     """Where the model trains and the environments run."""

@@ -16,7 +16,7 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from mrta.config import ConfigError, build, cli_args, parse_overrides, print_result
+from mrta.config import ConfigError, Seed, build, cli_args, parse_overrides, print_result
 from mrta.train.checkpoint import load_model, load_policy
 
 __all__ = ["QuickEvalConfig", "evaluate", "load_model", "load_policy", "main"]
@@ -41,7 +41,7 @@ class QuickEvalConfig:
     """The training checkpoint to evaluate (required)."""
     episodes: int = 100
     """Episodes (a multiple of num_envs)."""
-    seed: int = 1
+    seed: Seed = 1
     """Evaluation seed: never the validation or test seed when choosing (docs/results.md#seeds)."""
     num_envs: int = 0
     """Arenas run together; 0: the largest divisor of episodes up to 100 (as scripts/eval.py)."""
