@@ -35,6 +35,22 @@ def first_line(e: BaseException) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
+def new_output(key: str, path: str | Path, *, directory: bool = False) -> Path:
+    """``path`` checked as a command's new output (``key`` names it in errors): ``ConfigError``
+    when a file already stands there (a directory too, unless ``directory``: a directory output
+    may exist), or where one of its parent directories would go. Checked before the work runs,
+    so bad output paths fail in one line and nothing is overwritten."""
+    p = Path(path)
+    if p.exists() and not (directory and p.is_dir()):
+        raise ConfigError(f"{key}={p} exists: choose another {'directory' if directory else 'file'}")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{key}={p}: {parent} is a file, not a directory")
+            break
+    return p
+
+
 def load_yaml(path: str | Path, what: str) -> dict[str, Any]:
     """The mapping in the YAML file ``path`` (a ``what``: preset, scenario, curriculum), or a
     ``ConfigError`` of one line naming the file and what is wrong: missing, a directory,
@@ -212,7 +228,7 @@ def parse_overrides(args: list[str]) -> dict[str, Any]:
         try:
             out[key] = yaml.safe_load(raw) if raw else ""
         except yaml.YAMLError as e:
-            raise ConfigError(f"{key}: cannot parse value {raw!r} ({e})") from None
+            raise ConfigError(f"{key}: cannot parse value {raw!r} ({first_line(e)})") from None
     return out
 
 

@@ -44,10 +44,12 @@ def main(argv=None) -> int:
         out = Path(cfg.out)
         if out.exists() and not (out / MARK).is_file():
             raise ConfigError(f"out={out} exists and was not written by a demo: choose another out=")
+        previous = out.with_name(out.name + ".previous")  # the last demo's output while this one runs
+        if previous.exists() and not (previous / MARK).is_file():
+            raise ConfigError(f"{previous} exists and was not written by a demo: move it away or choose another out=")
     except ConfigError as e:
         print(f"demo: error: {e}", file=sys.stderr)
         return 2
-    previous = out.with_name(out.name + ".previous")
     shutil.rmtree(previous, ignore_errors=True)
     if out.exists():
         print(f"replacing the previous demo output in {out}/")

@@ -2,14 +2,15 @@
 
 Writes ``episode_reward.png`` (mean episode reward per robot against environment steps, the
 paper's Fig. 4/5), ``success_rate.png`` (with curriculum stage boundaries) and
-``reward_terms.png`` into ``out`` (default ``runs/NAME/plots``).
+``reward_terms.png`` into ``out`` (default ``runs/NAME/plots``), replacing the plots an earlier
+call wrote there; the run's logs are only read.
 """
 
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from mrta.config import ConfigError, build, cli_args, parse_overrides
+from mrta.config import ConfigError, build, cli_args, new_output, parse_overrides
 
 
 @dataclass(frozen=True)
@@ -17,7 +18,7 @@ class PlotConfig:
     run: str
     """The run directory (runs/NAME), whose logs/ are plotted."""
     out: str = ""
-    """Directory for the PNGs (empty: runs/NAME/plots)."""
+    """Directory for the PNGs (empty: runs/NAME/plots); earlier PNGs of the same names are replaced."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         run = Path(cfg.run)
         from mrta.eval.pictures import plot_run
 
-        written = plot_run(run, Path(cfg.out) if cfg.out else run / "plots")
+        written = plot_run(run, new_output("out", cfg.out or run / "plots", directory=True))
     except (ConfigError, FileNotFoundError) as e:
         print(f"plot: error: {e}", file=sys.stderr)
         return 2

@@ -292,11 +292,19 @@ def test_replay_bag_bad_input_is_one_line(tmp_path, episodes, mover_actor):
          "no topic /tb3_0/tracked_obstacles: the mover shield reads tracked moving obstacles"),
         ([f"bag={tmp_path / 'b'}", f"policy={mover_actor}", f"out={tmp_path / 'o6'}", "robots=[tb3_0]", "tracks=/"],
          "tracks must name a topic"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o8'}", "goals=[[1, 2], [3]]"], "goals must be a list"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o9'}", "goals=[[.nan, 2]]"], "finite numbers"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o10'}", "robots=[tb3_0, tb3_0]"],
+         "each namespace once"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'b' / 'metadata.yaml' / 'o'}"], "is a file"),
+        ([f"bag={tmp_path / 'b'}", f"policy={ACTOR}", f"out={tmp_path / 'o11'}", "goals=[[1, 2], [2, 3], [3, 4], [4, 5], [5, 6]]",
+          "robots=[tb3_0]"], "goals must hold"),
     ]
     for args, match in cases:
         res = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
         assert res.returncode == 2 and match in res.stderr and "Traceback" not in res.stderr, (args, res.stderr)
         assert len(res.stderr.strip().splitlines()) == 1
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith("o")]  # no half-written bag left behind
 
 
 def test_replay_reads_one_tracks_topic_shared_by_the_team(tmp_path, mover_actor, mover_episodes):

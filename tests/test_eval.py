@@ -203,6 +203,21 @@ def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, ar
     assert not out.exists()
 
 
+def test_eval_writes_only_into_a_new_or_empty_directory(tmp_path, capsys):
+    args = ["policy=random", "scenario=single", "episodes=2", "num_envs=2", "compile=false", "plot_episodes=0",
+            "gif_episodes=0", "progress_bar=false"]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "report.md").write_text("my notes")  # no report.json: still a user's file
+    assert eval_main([*args, f"out={mine}"]) == 2
+    assert "not an empty directory" in capsys.readouterr().err and (mine / "report.md").read_text() == "my notes"
+    (tmp_path / "file").write_text("x")
+    assert eval_main([*args, f"out={tmp_path / 'file' / 'ev'}"]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert eval_main([*args, f"out={tmp_path / 'empty'}"]) == 0
+
+
 def test_eval_overrides_change_the_scenario_and_are_reported(tmp_path):
     out = tmp_path / "monitored"
     args = ["policy=random", "overrides.robots.stop_distance=0.01", "episodes=2", "num_envs=2", "compile=false",
@@ -400,6 +415,12 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert "different episodes" in capsys.readouterr().err
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
     capsys.readouterr()
+    for name, text, message in (("c", '{"index": "x"}\n', "no 'layout_seed'"), ("d", "[1, 2]\n", "no 'index'"),
+                                ("e", "", "no episode records")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").write_text(text)
+        assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / name}"]) == 2
+        assert message in capsys.readouterr().err
     for args, message in ((["a=x"], "missing key 'b'"), (["a=x", "b=y", "c=z"], "unknown key 'c'")):
         assert compare_main(args) == 2
         err = capsys.readouterr().err
@@ -525,6 +546,12 @@ def test_demo_writes_the_report_and_pictures_and_replaces_its_own_output(tmp_pat
     (other / "notes.txt").write_text("keep")
     res = subprocess.run([*cmd[:2], f"out={other}", "episodes=2"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "not written by a demo" in res.stderr and (other / "notes.txt").read_text() == "keep"
+    aside = tmp_path / "demo.previous"  # where a demo keeps the last output while it runs: a user's folder stays
+    aside.mkdir()
+    (aside / "thesis.txt").write_text("keep")
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "not written by a demo" in res.stderr and (aside / "thesis.txt").read_text() == "keep"
+    assert (out / "report.json").is_file()
 
 
 def test_quick_evaluation_is_the_harness_on_the_same_episodes(tmp_path, capsys):

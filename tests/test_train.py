@@ -205,6 +205,17 @@ def test_bad_config_exits_nonzero_and_creates_nothing(tmp_path, capsys, arg, mat
     assert not (tmp_path / "bad").exists()
 
 
+def test_a_run_that_fails_to_start_leaves_no_run_directory(tmp_path, capsys):
+    """A check that only the trainer makes (the recurrent core against a frame stack) fails
+    after the run directory exists: it goes again, so the corrected command is not refused."""
+    args = [*smoke(tmp_path, "exp_name=late"), "model.memory=gru", "env.overrides.observation.history=3"]
+    assert main(args) == 2
+    assert "model.memory" in capsys.readouterr().err and not (tmp_path / "late").exists()
+    (tmp_path / "file").write_text("x")
+    assert main([*smoke(tmp_path, "exp_name=f"), f"runs_dir={tmp_path / 'file'}"]) == 2
+    assert "cannot create the run directory" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("flat", [{"ppo": 1, "ppo.lr": 2}, {"ppo.lr": 2, "ppo": 1}, {"": None, ".": None}])
 def test_a_value_and_a_section_at_one_key_is_a_config_error(flat):
     with pytest.raises(ConfigError, match="conflict"):

@@ -17,6 +17,7 @@ episodes with it). numpy, onnxruntime and rosbags only.
 from __future__ import annotations
 
 import math
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -323,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     [stop_distance=M] [mover_shield=S] [stall_recovery=S] [held_goal_margin=M] [mover_shield_tracks=scan]``"""
     import sys
 
-    from mrta.config import ConfigError, build, cli_args, parse_overrides
+    from mrta.config import ConfigError, build, cli_args, new_output, parse_overrides
 
     args = cli_args(argv, main.__doc__)
     if args is None:
@@ -334,25 +335,37 @@ def main(argv: list[str] | None = None) -> int:
             if not getattr(cfg, key):
                 raise ConfigError(f"{key}= is required")
         open_actor(cfg.policy)  # a missing, foreign or unreadable actor is named before anything is read
-        if Path(cfg.out).exists():
-            raise ConfigError(f"out={cfg.out} exists: choose another output")
+        new_output("out", cfg.out)
         if is_ros1(cfg.bag) != is_ros1(cfg.out):
             raise ConfigError(f"out={cfg.out} must be the same kind of bag as bag={cfg.bag} (ROS 1: a .bag file)")
         goals = None
         if cfg.goals is not None:
-            goals = np.asarray(cfg.goals, dtype=np.float64) if isinstance(cfg.goals, list) else None
-            if goals is None or goals.ndim != 2 or goals.shape[1] != 2 or len(goals) == 0:
-                raise ConfigError(f"goals must be a list of [x, y] pairs, got {cfg.goals!r}")
+            try:
+                goals = np.asarray(cfg.goals, dtype=np.float64) if isinstance(cfg.goals, list) else None
+            except (TypeError, ValueError):  # ragged pairs, words
+                goals = None
+            if goals is None or goals.ndim != 2 or goals.shape[1] != 2 or len(goals) == 0 or not np.isfinite(goals).all():
+                raise ConfigError(f"goals must be a list of [x, y] pairs of finite numbers, got {cfg.goals!r}")
+        if len(set(cfg.robots)) != len(cfg.robots):
+            raise ConfigError(f"robots must name each namespace once, got {list(cfg.robots)!r}")
         if not cfg.tracks.strip("/"):
             raise ConfigError(f"tracks must name a topic, got {cfg.tracks!r}")
         for key in ("stop_distance", "mover_shield", "stall_recovery", "held_goal_margin"):
             value = getattr(cfg, key)
             if value is not None and not (math.isfinite(value) and value > 0):  # the builder has checked it is a number
                 raise ConfigError(f"{key} must be > 0 and finite, got {value!r}")
-        done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
-                      stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
-                      stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin,
-                      mover_shield_tracks=cfg.mover_shield_tracks)
+        try:
+            done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
+                          stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
+                          stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin,
+                          mover_shield_tracks=cfg.mover_shield_tracks)
+        except BaseException:  # no half-written bag: out did not exist before this run
+            out = Path(cfg.out)
+            if out.is_dir():  # a ROS 2 bag
+                shutil.rmtree(out, ignore_errors=True)
+            else:
+                out.unlink(missing_ok=True)
+            raise
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2

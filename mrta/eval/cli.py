@@ -28,6 +28,7 @@ from mrta.config import (
     cli_args,
     merge,
     nest,
+    new_output,
     parse_overrides,
     print_result,
     sigterm_as_interrupt,
@@ -261,8 +262,9 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     from mrta.eval.runner import run_episodes
 
     out = out_dir(cfg)
-    if (out / "report.json").exists():
-        raise FileExistsError(f"{out / 'report.json'} exists: choose another out=")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):  # an earlier report, its pictures or a user's files
+        raise FileExistsError(f"out={out} exists and is not an empty directory: choose another out=")
+    new_output("out", out, directory=True)  # no file where one of its parents would go
     env, policy = build_run(cfg)
     steal = StealMeter()
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,

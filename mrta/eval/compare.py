@@ -40,9 +40,20 @@ def read_episodes(run: str | Path) -> list[dict[str, Any]]:
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (run scripts/eval.py with out={run} first)")
     try:
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     except json.JSONDecodeError as e:
         raise ConfigError(f"{path}: line {e.lineno}: not JSON ({e.msg})") from None
+    if not records:
+        raise ConfigError(f"{path}: no episode records")
+    for n, r in enumerate(records, 1):
+        missing = [k for k in RECORD_KEYS if k not in r] if isinstance(r, dict) else list(RECORD_KEYS)
+        if missing:
+            raise ConfigError(f"{path}: record {n} is not an episode record of scripts/eval.py (no {missing[0]!r})")
+    return records
+
+
+RECORD_KEYS = ("index", "layout_seed", "success", "makespan")
+"""What a paired comparison needs of each episode record (allocations and claim times where present)."""
 
 
 def paired(a: list[dict[str, Any]], b: list[dict[str, Any]], *, resamples: int = 2000, seed: int = 0) -> dict[str, Any]:

@@ -18,7 +18,16 @@ from pathlib import Path
 
 import torch
 
-from mrta.config import ConfigError, Seed, build, cli_args, parse_overrides, print_result, to_dict
+from mrta.config import (
+    ConfigError,
+    Seed,
+    build,
+    cli_args,
+    new_output,
+    parse_overrides,
+    print_result,
+    to_dict,
+)
 
 
 @dataclass(frozen=True)
@@ -100,8 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = build(ParityConfig, parse_overrides(args))
         if cfg.num_envs < 1 or cfg.steps < 1:
             raise ConfigError(f"num_envs and steps must be >= 1, got {cfg.num_envs} and {cfg.steps}")
-        if cfg.out and Path(cfg.out).exists():
-            raise ConfigError(f"out={cfg.out} exists: choose another file")
+        if cfg.lidar_tolerance < 0:
+            raise ConfigError(f"lidar_tolerance must be >= 0, got {cfg.lidar_tolerance}")
+        if cfg.out:
+            new_output("out", cfg.out)
         summary = run(cfg)
     except (ConfigError, ValueError) as e:
         print(f"sim_parity: error: {e}", file=sys.stderr)

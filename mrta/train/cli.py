@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import signal
 import sys
 
@@ -19,16 +20,32 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             with held_interrupts():  # torch imports here
+                import torch
+
                 from mrta.collectors.ray import WorkerDied, init_ray
                 from mrta.train.checkpoint import CheckpointWriteError
                 from mrta.train.config import collector_backend, load_train_config
+                from mrta.train.logging import check_backend
                 from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
 
             cfg = load_train_config(args)
+            if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+                raise ConfigError(f"device={cfg.device}: this torch sees no CUDA device")
+            check_backend(cfg)
             if collector_backend(cfg.collector) == "ray":
                 owns_ray = init_ray(cfg.ray)  # an unreachable cluster is refused before the run directory exists
-            run_dir, resume_from = prepare_run_dir(cfg)
-            trainer = Trainer(cfg, run_dir, resume_from=resume_from)
+            try:
+                run_dir, resume_from = prepare_run_dir(cfg)
+            except (FileExistsError, FileNotFoundError):
+                raise
+            except OSError as e:  # runs_dir is a file, a read-only disk
+                raise ConfigError(f"runs_dir={cfg.runs_dir}: cannot create the run directory ({e.strerror or e})") from None
+            try:
+                trainer = Trainer(cfg, run_dir, resume_from=resume_from)
+            except BaseException:
+                if resume_from is None:  # created by prepare_run_dir just now: only its config.yaml and empty logs
+                    shutil.rmtree(run_dir, ignore_errors=True)
+                raise
         except (ConfigError, FileExistsError, FileNotFoundError) as e:
             print(f"mrta-train: error: {e}", file=sys.stderr)
             return 2

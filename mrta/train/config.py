@@ -205,6 +205,16 @@ class TrainConfig:
 _NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
+def _is_device(name: str) -> bool:
+    """``name`` is ``cpu`` or a CUDA device torch parses (``cuda``, ``cuda:1``)."""
+    import torch
+
+    try:
+        return torch.device(name).type in ("cpu", "cuda")
+    except (RuntimeError, ValueError):
+        return False
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Range checks, the scenario included; returns ``cfg``."""
     from mrta.envs import load_scenario
@@ -260,7 +270,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(v.episodes >= 1, "eval.episodes", f"must be >= 1, got {v.episodes}")
     need(v.num_envs >= 1 and v.episodes % v.num_envs == 0, "eval.num_envs",
          f"must be >= 1 and divide eval.episodes={v.episodes}, got {v.num_envs}")
-    need(cfg.device == "cpu" or cfg.device.startswith("cuda"), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
+    need(_is_device(cfg.device), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
     from mrta.train.losses import loss_class
 
     loss_class(p.loss)

@@ -7,7 +7,17 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from mrta.config import ConfigError
 from mrta.train.config import TrainConfig
+
+
+def check_backend(cfg: TrainConfig) -> None:
+    """``ConfigError`` where ``logger.backend`` needs a package this environment lacks (checked
+    before a run directory is made; ``make_logger`` would fail at the first iteration)."""
+    import importlib.util
+
+    if cfg.logger.backend == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
+        raise ConfigError("logger.backend=tensorboard needs the tensorboard package: pip install tensorboard")
 
 
 def make_logger(cfg: TrainConfig, run_dir: Path):
@@ -25,7 +35,7 @@ def make_logger(cfg: TrainConfig, run_dir: Path):
 
             return TensorboardLogger(exp_name="tensorboard", log_dir=str(run_dir))
         except ImportError as e:
-            raise RuntimeError(f"logger.backend=tensorboard needs the tensorboard package ({e}): pip install tensorboard") from None
+            raise ConfigError(f"logger.backend=tensorboard needs the tensorboard package ({e}): pip install tensorboard") from None
     from torchrl.record.loggers import WandbLogger
 
     return WandbLogger(
