@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import numbers
 import os
 import signal
 import sys
@@ -149,6 +150,11 @@ def build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     return cls(**kwargs)
 
 
+def _is_integer(value: Any) -> bool:
+    """An integer, NumPy's included (a sweep's ``np.int64``), and not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
 def coerce(value: Any, tp: Any, key: str) -> Any:
     """``value`` checked against the annotation ``tp`` (``key`` names it in errors)."""
     if tp is Any:
@@ -196,15 +202,15 @@ def coerce(value: Any, tp: Any, key: str) -> Any:
             raise ConfigError(f"{key} must be true or false, got {value!r}")
         return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not _is_integer(value):
             raise ConfigError(f"{key} must be an integer, got {value!r}")
-        return value
+        return int(value)
     if tp is Seed:
-        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+        if not _is_integer(value) or not 0 <= value < 2**63:
             raise ConfigError(f"{key} must be an integer in [0, 2**63), got {value!r}")
-        return value
+        return int(value)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):  # NumPy's numbers too
             raise ConfigError(f"{key} must be a number, got {value!r}")
         if not math.isfinite(value):
             raise ConfigError(f"{key} must be finite, got {value!r}")

@@ -228,6 +228,26 @@ def test_bad_inputs_are_named():
         r.reset(scan, np.zeros((4, 3)), np.ones((0, 2)), movers=none)
     with pytest.raises(ValueError, match="angle_increment"):
         r.reset(LaserScan(np.zeros(360), 0.0, 0.0, 0.12, 3.5), np.zeros((4, 3)), np.ones((4, 2)), movers=none)
+    # a transposed or flattened array is refused, never read row by row as something else
+    with pytest.raises(ValueError, match=r"poses must be \[n, 3\] \(x, y, yaw\), got shape \[3, 2\]"):
+        r.reset(scan, np.zeros((2, 3)).T, np.ones((4, 2)), movers=none)
+    with pytest.raises(ValueError, match=r"goals must be \[n, 2\] \(x, y\), got shape \[8\]"):
+        r.reset(scan, np.zeros((4, 3)), np.ones(8), movers=none)
+    with pytest.raises(ValueError, match="poses must be finite"):
+        r.reset(scan, np.full((4, 3), np.nan), np.ones((4, 2)), movers=none)
+    with pytest.raises(ValueError, match=r"scan.ranges must be one reading per beam"):
+        r.reset(LaserScan(np.zeros((2, 180)), 0.0, math.pi / 180, 0.12, 3.5), np.zeros((4, 3)), np.ones((4, 2)), movers=none)
+    with pytest.raises(ValueError, match="scan must be a LaserScan"):
+        r.reset(None, np.zeros((4, 3)), np.ones((4, 2)), movers=none)
+    r.reset(scan, np.zeros((4, 3)), np.ones((4, 2)), movers=none)
+    with pytest.raises(ValueError, match="t must be the seconds since the episode started"):
+        r.act(scan, np.zeros((4, 3)), np.ones((4, 2)), t=float("nan"), movers=none)
+    for robot in (1.5, "0", True):
+        with pytest.raises(ValueError, match="robot must be a slot"):
+            PolicyRunner(ACTOR, robot=robot)
+    with pytest.raises(ValueError, match="scenario has no 'lidar' section"):
+        PolicyRunner(ACTOR, scenario={})
+    assert PolicyRunner(ACTOR, robot=np.int64(2)).robot == 2
 
 
 def write_bag(path: Path, steps: list[Step], robots: list[str], t0_ns: int = 1_700_000_000 * 10**9,

@@ -38,6 +38,8 @@ def test_scenario_keyword_arguments_and_seeding():
     assert info["rewards"][2:].tolist() == [0.0, 0.0]
     with pytest.raises(ValueError, match=r"shape \(2, 4\)"):
         env.step(np.zeros(4, dtype=np.int64))
+    with pytest.raises(ValueError, match="integer bin indices"):
+        env.step(np.full((2, 4), 0.5))
 
 
 def test_unknown_keyword_is_a_type_error_and_a_bad_scenario_value_names_the_field():

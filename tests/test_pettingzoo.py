@@ -31,6 +31,10 @@ def test_agents_are_the_active_robots_and_observe_their_own_view():
         env.step({"robot_0": np.array([0, 8])})
     with pytest.raises(ValueError, match="shape \\(2,\\)"):
         env.step({"robot_0": np.array([0]), "robot_1": np.array([0, 8])})
+    with pytest.raises(KeyError, match="unknown agent"):
+        env.step({**{a: np.array([0, 8]) for a in env.agents}, "robot_9": np.array([0, 8])})
+    with pytest.raises(KeyError, match="unknown agent"):
+        env.observation_space("nobody")
 
 
 def test_a_robot_that_parks_on_its_goal_leaves_the_agents():

@@ -82,3 +82,12 @@ def test_infeasible_spawn_fails_at_construction_not_in_a_loop():
 def test_num_envs_must_be_positive():
     with pytest.raises(ValueError, match="num_envs"):
         make_env("single", num_envs=0)
+
+
+def test_numpy_numbers_are_values_and_numpy_bools_are_not_numbers():
+    import numpy as np
+
+    spec = make_env("single", robots={"radius": np.float32(0.2)}, goals={"count": np.int64(1)}).spec
+    assert spec.goals.count == 1 and type(spec.goals.count) is int and type(spec.robots.radius) is float
+    with pytest.raises(ValueError, match="goals.count must be an integer"):
+        make_env("single", goals={"count": np.bool_(True)})

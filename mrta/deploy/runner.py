@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,8 @@ def read_scenario(session) -> dict[str, Any]:
     return json.loads(raw)
 
 
+SCENARIO_SECTIONS = ("lidar", "robots", "goals", "observation", "episode", "moving_obstacles")
+"""The scenario sections a runner reads (of the ``mrta.scenario`` metadata, or ``scenario=``)."""
 ACTOR_INPUTS = ("goals", "others", "lidar", "time", "goal_mask", "other_mask", "goal_claimed")
 """The inputs of an actor written by ``scripts/export.py`` (``mrta.eval.export`` reads them here)."""
 MOVER_INPUTS = ("movers", "mover_mask")
@@ -217,6 +220,23 @@ def shield_command(v: float, w: float, pos: np.ndarray, yaw: float, tracks: np.n
     return float(cand[best, 0]), float(cand[best, 1])
 
 
+def _rows(name: str, value, width: int, fields: str) -> np.ndarray:
+    """``value`` as ``[n, width]`` float64 of finite numbers (one row ``[width]`` reads as ``[1,
+    width]``), or ``ValueError`` naming ``name``: a transposed or flattened array is refused, not
+    reinterpreted."""
+    try:
+        a = np.asarray(value, np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be [n, {width}] numbers {fields}, got {value!r}") from None
+    if a.ndim == 1 and a.shape[0] == width:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} must be [n, {width}] {fields}, got shape {list(a.shape)}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    return a
+
+
 class ScanResampler:
     """A scan of any beam count and angle convention to the policy's beams (nearest reading by
     angle, then min-pooled to its bins), with ROS range conventions mapped to the simulator's:
@@ -245,7 +265,12 @@ class ScanResampler:
 
     def __call__(self, scan: LaserScan) -> np.ndarray:
         """``[bins]`` float32 readings in ``[range_min, range_max]``."""
+        if not all(hasattr(scan, k) for k in ("ranges", "angle_min", "angle_increment", "range_min", "range_max")):
+            raise ValueError(f"scan must be a LaserScan (ranges, angle_min, angle_increment, range_min, range_max), "
+                             f"got {type(scan).__name__}")
         r = np.asarray(scan.ranges, dtype=np.float64)
+        if r.ndim != 1:
+            raise ValueError(f"scan.ranges must be one reading per beam ([n]), got shape {list(r.shape)}")
         self._indices(r.size, float(scan.angle_min), float(scan.angle_increment))
         close = (r == -np.inf) | ((r > 0) & (r < scan.range_min))
         none = ~np.isfinite(r) & ~close | (r <= 0) & ~close | (r > scan.range_max)
@@ -282,11 +307,16 @@ class PolicyRunner:
                  mover_shield_tracks: str | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
+        missing = [k for k in SCENARIO_SECTIONS if not isinstance(self.spec.get(k) if isinstance(self.spec, dict) else None, dict)]
+        if missing:
+            raise ValueError(f"scenario has no {missing[0]!r} section: pass a scenario as a dict (mrta.config.to_dict "
+                             "of a ScenarioSpec), or leave it out to read the ONNX file's")
         shapes = {i.name: i.shape for i in self.session.get_inputs()}
         H, _, G = shapes["goals"][-3:]
         self.H, self.G, self.R, self.L = int(H), int(G), int(shapes["others"][-3]) + 1, int(shapes["lidar"][-1])
-        if not 0 <= robot < self.R:
-            raise ValueError(f"robot must be a slot in [0, {self.R}), got {robot}")
+        if isinstance(robot, bool) or not isinstance(robot, numbers.Integral) or not 0 <= robot < self.R:
+            raise ValueError(f"robot must be a slot in [0, {self.R}), got {robot!r}")
+        robot = int(robot)
         self.robot = robot
         lid = self.spec["lidar"]
         self.resample = ScanResampler(int(lid["beams"]), self.L, float(lid["range_min"]), float(lid["range_max"]))
@@ -297,14 +327,14 @@ class PolicyRunner:
         r = self.spec["robots"]
         self.v_max, self.w_max = float(r["max_linear_speed"]), float(r["max_angular_speed"])
         self.v_rev = self.v_max if r.get("max_reverse_speed") is None else float(r["max_reverse_speed"])
-        if stop_distance is not None and not stop_distance > 0:
-            raise ValueError(f"stop_distance must be > 0 (m), got {stop_distance}")
+        if stop_distance is not None and not (math.isfinite(stop_distance) and stop_distance > 0):
+            raise ValueError(f"stop_distance must be > 0 (m) and finite, got {stop_distance}")
         self.radius = float(r["radius"])
         stop = r.get("stop_distance") if stop_distance is None else stop_distance
         self.stop_distance = None if stop is None else float(stop)
         """The collision monitor's disc and margin (``robots.stop_distance``; None: off)."""
-        if mover_shield is not None and not mover_shield > 0:
-            raise ValueError(f"mover_shield must be a horizon > 0 (s), got {mover_shield}")
+        if mover_shield is not None and not (math.isfinite(mover_shield) and mover_shield > 0):
+            raise ValueError(f"mover_shield must be a horizon > 0 (s) and finite, got {mover_shield}")
         shield = r.get("mover_shield") if mover_shield is None else mover_shield
         self.mover_shield = None if shield is None else float(shield)
         """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
@@ -346,7 +376,7 @@ class PolicyRunner:
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
         """Poses ``[R, 3]``, goals ``[G, 2]`` padded to the slots, and which slots are used."""
-        poses, goals = np.asarray(poses, np.float64).reshape(-1, 3), np.asarray(goals, np.float64).reshape(-1, 2)
+        poses, goals = _rows("poses", poses, 3, "(x, y, yaw)"), _rows("goals", goals, 2, "(x, y)")
         n, m = len(poses), len(goals)
         if not self.robot < n <= self.R:
             raise ValueError(f"poses must hold 1 to {self.R} robots including this one (slot {self.robot}), got {n}")
@@ -455,6 +485,8 @@ class PolicyRunner:
         they are brought forward by it (the simulator's ``robots.mover_shield_delay``)."""
         if self.last_observation is None:
             raise RuntimeError("call reset() at the episode start before act()")
+        if t is not None and not (math.isfinite(t) and t >= 0):
+            raise ValueError(f"t must be the seconds since the episode started (>= 0), got {t!r}")
         pos, yaw, gpos, ract, gact = self._team(poses, goals)
         if not (np.array_equal(ract, self.ract) and np.array_equal(gact, self.gact)):
             raise ValueError("the number of robots and goals is fixed for an episode: call reset() to change it")

@@ -56,6 +56,8 @@ class MultiRobotEnv(EnvBase):
     def __init__(self, spec: ScenarioSpec, *, num_envs: int = 1, device: torch.device | str = "cpu") -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if torch.device(device).type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device {str(device)!r}: this torch sees no CUDA device")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.spec = spec
         self.world = World(spec, num_envs, self.device)

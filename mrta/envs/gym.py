@@ -100,6 +100,8 @@ class MultiRobotGymEnv(gymnasium.Env):
         a = np.asarray(action)
         if a.shape != (2, self.R):
             raise ValueError(f"action must have shape (2, {self.R}) (linear bins, angular bins), got {a.shape}")
+        if not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"action must hold integer bin indices, got dtype {a.dtype}")
         td = self._td.clone(False)
         td["agents", "action", "linear"] = torch.as_tensor(a[0], dtype=torch.int64).view(1, self.R)
         td["agents", "action", "angular"] = torch.as_tensor(a[1], dtype=torch.int64).view(1, self.R)

@@ -49,6 +49,8 @@ class MultiRobotParallelEnv(ParallelEnv):
 
     def observation_space(self, agent: str) -> spaces.Space:
         """The same object on every call (one space shared by all robots)."""
+        if agent not in self.possible_agents:
+            raise KeyError(f"unknown agent {agent!r} (agents: {self.possible_agents})")
         return self._obs_space
 
     def action_space(self, agent: str) -> spaces.Space:
@@ -88,12 +90,17 @@ class MultiRobotParallelEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise KeyError(f"no action for live agent(s) {missing}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise KeyError(f"actions for unknown agent(s) {unknown} (agents: {self.possible_agents})")
         R = len(self.possible_agents)
         bins = np.zeros((2, R), dtype=np.int64)  # not-live robots do not act: their bins are ignored
         for a in self.agents:
             act = np.asarray(actions[a])
             if act.shape != (2,):
                 raise ValueError(f"action of {a} must have shape (2,) (linear bin, angular bin), got {act.shape}")
+            if not np.issubdtype(act.dtype, np.integer):
+                raise ValueError(f"action of {a} must hold integer bin indices, got dtype {act.dtype}")
             bins[:, self.possible_agents.index(a)] = act
         td = self._td.clone(False)
         for row, key in enumerate(ACTION_KEYS):
