@@ -271,9 +271,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(v.num_envs >= 1 and v.episodes % v.num_envs == 0, "eval.num_envs",
          f"must be >= 1 and divide eval.episodes={v.episodes}, got {v.num_envs}")
     need(_is_device(cfg.device), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
-    from mrta.train.losses import loss_class
+    from mrta.train.losses import check_loss_kwargs, loss_class
 
-    loss_class(p.loss)
+    check_loss_kwargs(loss_class(p.loss), p.loss_kwargs)
     try:
         load_scenario(cfg.env.scenario, **cfg.env.overrides)
     except ConfigError as e:

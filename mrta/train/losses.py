@@ -77,6 +77,24 @@ def loss_class(name: str) -> type[LossModule]:
     raise ConfigError(f"ppo.loss: unknown loss {name!r} (known: {sorted(LOSSES)}, or 'package.module:Class')")
 
 
+def loss_arguments(cls: type[LossModule]) -> set[str]:
+    """The keyword arguments a loss class's constructors name, its parents' included."""
+    import inspect
+
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return {n for klass in cls.__mro__ if issubclass(klass, LossModule) and "__init__" in vars(klass)
+            for n, p in inspect.signature(klass.__init__).parameters.items() if p.kind in named and n != "self"}
+
+
+def check_loss_kwargs(cls: type[LossModule], loss_kwargs: dict[str, Any]) -> None:
+    """``ConfigError`` for a ``ppo.loss_kwargs`` key the loss does not name: torchrl's losses take
+    ``**kwargs`` and drop names they do not know, so a typo would change nothing silently."""
+    accepted = loss_arguments(cls)
+    unknown = sorted(set(loss_kwargs) - accepted)
+    if unknown:
+        raise ConfigError(f"unknown key ppo.loss_kwargs.{unknown[0]} for {cls.__name__} (its arguments: {sorted(accepted)})")
+
+
 def make_loss(name: str, actor, critic, *, ppo: Any, value_head=None) -> LossModule:
     """The configured loss over the agent keys, with the PPO coefficients where they apply.
 
@@ -94,6 +112,7 @@ def make_loss(name: str, actor, critic, *, ppo: Any, value_head=None) -> LossMod
         kwargs["normalize_advantage"] = ppo.normalize_advantage
     if issubclass(cls, ClipPPOLoss):
         kwargs["clip_epsilon"] = ppo.clip_epsilon
+    check_loss_kwargs(cls, ppo.loss_kwargs)
     kwargs.update(ppo.loss_kwargs)
     try:
         loss = cls(actor, critic, **kwargs)
