@@ -415,6 +415,11 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
     assert "different episodes" in capsys.readouterr().err
     assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'missing'}"]) == 2
     capsys.readouterr()
+    for name in ("a", "b"):  # two evaluation directories of different scenarios do not pair
+        (tmp_path / name / "report.json").write_text(json.dumps({"config": {"scenario": f"{name}.yaml", "protocol": "independent"}}))
+    assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'b'}"]) == 2
+    assert "different tasks (scenario: 'a' in a, 'b' in b)" in capsys.readouterr().err
+    (tmp_path / "b" / "report.json").unlink()
     for name, text, message in (("c", '{"index": "x"}\n', "no 'layout_seed'"), ("d", "[1, 2]\n", "no 'index'"),
                                 ("e", "", "no episode records")):
         (tmp_path / name).mkdir()

@@ -115,12 +115,38 @@ def by_allocation(ka: dict, kb: dict, both: list, rng: np.random.Generator, resa
     return out
 
 
+TASK_KEYS = ("scenario", "stage", "curriculum", "protocol")
+"""What two evaluations must share to meet the same episodes (besides seed and episode count,
+which the records' layout seeds show): the scenario and its stage, and the goal protocol."""
+
+
+def same_task(a: str | Path, b: str | Path) -> None:
+    """``ConfigError`` where both runs are evaluation directories whose ``report.json`` names a
+    different task (a bare ``.jsonl`` carries no configuration: nothing to check)."""
+    configs = []
+    for run in (a, b):
+        report = Path(run) / "report.json"
+        if not report.is_file():
+            return
+        try:
+            configs.append(json.loads(report.read_text()).get("config", {}))
+        except (json.JSONDecodeError, AttributeError):
+            raise ConfigError(f"{report}: not a report of scripts/eval.py") from None
+    for key in TASK_KEYS:
+        va, vb = (c.get(key) for c in configs)
+        if key == "scenario" and isinstance(va, str) and isinstance(vb, str):  # `full` and configs/scenarios/full.yaml
+            va, vb = Path(va).stem, Path(vb).stem
+        if va != vb:
+            raise ConfigError(f"the runs evaluate different tasks ({key}: {va!r} in a, {vb!r} in b): their episodes do not pair")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = cli_args(argv, __doc__)
     if args is None:
         return 0
     try:
         cfg = build(CompareConfig, {k: str(v) for k, v in parse_overrides(args).items()})  # paths, whatever YAML reads
+        same_task(cfg.a, cfg.b)
         result = paired(read_episodes(cfg.a), read_episodes(cfg.b))
     except ConfigError as e:
         print(f"compare: error: {e}", file=sys.stderr)
