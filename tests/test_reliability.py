@@ -226,7 +226,10 @@ def test_a_full_disk_while_writing_the_report_leaves_no_report(tmp_path, capsys,
     code = eval_main(["policy=random", "scenario=single", "episodes=2", "num_envs=2", f"out={out}",
                       "plot_episodes=0", "gif_episodes=0", "progress_bar=false"])
     err = one_line_error(capsys, code, expected=4)
-    assert "No space left on device" in err and not (out / "report.json").exists()
+    assert "No space left on device" in err and not out.exists()  # nothing half-written stays
+    monkeypatch.undo()
+    assert eval_main(["policy=random", "scenario=single", "episodes=2", "num_envs=2", f"out={out}",
+                      "plot_episodes=0", "gif_episodes=0", "progress_bar=false"]) == 0  # the same command again
 
 
 # -- an interrupted evaluation ---------------------------------------------------------------------

@@ -195,7 +195,8 @@ def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
         ("eval.num_envs=3", r"eval.num_envs must be >= 1 and divide eval.episodes"),
         ("seed=-1", r"seed must be an integer in \[0, 2\*\*63\), got -1"),
         ("ppo.loss_kwargs.clip_epsilonn=0.1", r"unknown key ppo.loss_kwargs.clip_epsilonn for ClipPPOLoss"),
-        ("eval.seed=1.5", r"eval.seed must be an integer in"),
+        ("eval.seed=1.5", r"eval.seed must be an integer"),
+        ("eval.seed=-2", r"eval.seed must be an integer in \[0, 2\*\*63\), got -2"),
     ],
 )
 def test_bad_config_exits_nonzero_and_creates_nothing(tmp_path, capsys, arg, match):

@@ -369,5 +369,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("replay_bag: interrupted: no bag written", file=sys.stderr)
+        return 130
     print(f"wrote {cfg.out}: {done.steps} control steps, cmd_vel for {', '.join(topic(ns, 'cmd_vel') for ns in cfg.robots)}")
     return 0

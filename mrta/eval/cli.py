@@ -262,9 +262,13 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     from mrta.eval.runner import run_episodes
 
     out = out_dir(cfg)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):  # an earlier report, its pictures or a user's files
-        raise FileExistsError(f"out={out} exists and is not an empty directory: choose another out=")
+    try:
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):  # an earlier report, its pictures or a user's files
+            raise FileExistsError(f"out={out} exists and is not an empty directory: choose another out=")
+    except PermissionError as e:
+        raise ConfigError(f"out={out}: cannot read the directory ({e.strerror})") from None
     new_output("out", out, directory=True)  # no file where one of its parents would go
+    existed = out.exists()
     env, policy = build_run(cfg)
     steal = StealMeter()
     result = run_episodes(env, policy, episodes=cfg.episodes, seed=cfg.seed, sample=cfg.sample,
@@ -285,24 +289,31 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         rates = {cfg.backend: report, other: summarize(res.episodes, wall_seconds=res.wall_seconds, seed=cfg.seed)}
         report["sim_to_sim"] = {name: {k: rates[name][k] for k in GAP_KEYS} for name in ("torch", "pymunk")}
         report["sim_to_sim"]["success_gap"] = rates["torch"]["success_rate"] - rates["pymunk"]["success_rate"]
-    out.mkdir(parents=True, exist_ok=True)
-    backend_picture = env.backend_picture(0)  # arena 0 as the backend holds it at the end of the run
-    if backend_picture is not None:
-        backend_picture.figure.savefig(out / f"{cfg.backend}_space.png", dpi=100)
-    first = [ep for ep in result.episodes if ep.arena == 0][: cfg.plot_episodes]
-    report["pictures"] = [str(plot_trajectories(ep, ep.layout, out / f"trajectory_{k}.png").name) for k, ep in enumerate(first)]
-    if result.frames:
-        write_gif(result.frames, out / "episode.gif", seconds_per_frame=env.spec.episode.control_period)
-        report["pictures"].append("episode.gif")
-        report["gif_frames"] = len(result.frames)
-        report["gif_episode_steps"] = [len(ep.commands) for ep in result.episodes if ep.arena == 0][: cfg.gif_episodes]
-    (out / "report.md").write_text(markdown(report))
-    tmp = out / "episodes.jsonl.tmp"
-    tmp.write_text("".join(json.dumps(episode_record(ep)) + "\n" for ep in result.episodes))
-    tmp.replace(out / "episodes.jsonl")
-    tmp = out / "report.json.tmp"
-    tmp.write_text(json.dumps(report, indent=2))
-    tmp.replace(out / "report.json")
+    try:  # out was empty or absent: what a failed write leaves goes, so the same command can run again
+        out.mkdir(parents=True, exist_ok=True)
+        backend_picture = env.backend_picture(0)  # arena 0 as the backend holds it at the end of the run
+        if backend_picture is not None:
+            backend_picture.figure.savefig(out / f"{cfg.backend}_space.png", dpi=100)
+        first = [ep for ep in result.episodes if ep.arena == 0][: cfg.plot_episodes]
+        report["pictures"] = [str(plot_trajectories(ep, ep.layout, out / f"trajectory_{k}.png").name) for k, ep in enumerate(first)]
+        if result.frames:
+            write_gif(result.frames, out / "episode.gif", seconds_per_frame=env.spec.episode.control_period)
+            report["pictures"].append("episode.gif")
+            report["gif_frames"] = len(result.frames)
+            report["gif_episode_steps"] = [len(ep.commands) for ep in result.episodes if ep.arena == 0][: cfg.gif_episodes]
+        (out / "report.md").write_text(markdown(report))
+        tmp = out / "episodes.jsonl.tmp"
+        tmp.write_text("".join(json.dumps(episode_record(ep)) + "\n" for ep in result.episodes))
+        tmp.replace(out / "episodes.jsonl")
+        tmp = out / "report.json.tmp"
+        tmp.write_text(json.dumps(report, indent=2))
+        tmp.replace(out / "report.json")
+    except BaseException:
+        for f in out.iterdir() if out.is_dir() else ():
+            f.unlink(missing_ok=True)
+        if not existed and out.is_dir():
+            out.rmdir()
+        raise
     env.close()
     return report
 

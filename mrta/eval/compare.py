@@ -7,7 +7,9 @@ over episodes; on the episodes both succeed in, the makespan ratio ``mean(a) / m
 its paired bootstrap interval, and the same ratio split by allocation: on the episodes that end
 with every goal claimed by the same robot in both runs and on the others, with each run's mean
 time of its first, second, ... goal claim (where the makespan goes: driving or allocation).
-Exit status 2 on a missing file or episodes that do not match; 141 (a shell's SIGPIPE status) when
+Two evaluation directories whose ``report.json`` name different tasks (scenario, curriculum
+stage, goal protocol) are refused: their episodes share seeds, not layouts.
+Exit status 2 on a missing file, a record that is not an episode's, or episodes that do not match; 141 (a shell's SIGPIPE status) when
 the reader of stdout closes it first (``| head``), without a traceback.
 """
 
@@ -129,12 +131,17 @@ def same_task(a: str | Path, b: str | Path) -> None:
         if not report.is_file():
             return
         try:
-            configs.append(json.loads(report.read_text()).get("config", {}))
-        except (json.JSONDecodeError, AttributeError):
-            raise ConfigError(f"{report}: not a report of scripts/eval.py") from None
+            config = json.loads(report.read_text()).get("config")
+        except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+            config = None
+        if not isinstance(config, dict):
+            raise ConfigError(f"{report}: not a report of scripts/eval.py")
+        configs.append(config)
     for key in TASK_KEYS:
         va, vb = (c.get(key) for c in configs)
-        if key == "scenario" and isinstance(va, str) and isinstance(vb, str):  # `full` and configs/scenarios/full.yaml
+        if key == "curriculum" and not (configs[0].get("stage") or configs[1].get("stage")):
+            continue  # a curriculum matters through its stage only
+        if key in ("scenario", "curriculum") and isinstance(va, str) and isinstance(vb, str):  # `full`, .../full.yaml
             va, vb = Path(va).stem, Path(vb).stem
         if va != vb:
             raise ConfigError(f"the runs evaluate different tasks ({key}: {va!r} in a, {vb!r} in b): their episodes do not pair")

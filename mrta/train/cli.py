@@ -29,8 +29,10 @@ def main(argv: list[str] | None = None) -> int:
                 from mrta.train.trainer import Trainer, TrainingDiverged, prepare_run_dir
 
             cfg = load_train_config(args)
-            if cfg.device.startswith("cuda") and not torch.cuda.is_available():
-                raise ConfigError(f"device={cfg.device}: this torch sees no CUDA device")
+            if cfg.device.startswith("cuda"):
+                index, count = torch.device(cfg.device).index or 0, torch.cuda.device_count()
+                if index >= count:
+                    raise ConfigError(f"device={cfg.device}: this torch sees {count} CUDA device(s)")
             check_backend(cfg)
             if collector_backend(cfg.collector) == "ray":
                 owns_ray = init_ray(cfg.ray)  # an unreachable cluster is refused before the run directory exists

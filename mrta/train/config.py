@@ -17,7 +17,7 @@ import yaml
 
 from mrta.collectors.ray import RayConfig
 from mrta.collectors.ray import check as check_ray
-from mrta.config import ConfigError, Seed, build, load_yaml, merge, nest, parse_overrides, to_dict
+from mrta.config import ConfigError, build, load_yaml, merge, nest, parse_overrides, to_dict
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 
@@ -160,7 +160,7 @@ class ValidationConfig:
     validation success, not the best training window."""
     episodes: int = 200
     """Validation episodes per evaluation (the same episodes every time: a fixed seed)."""
-    seed: Seed = VALIDATION_SEED
+    seed: int = VALIDATION_SEED
     """Seeds them; keep it apart from the seeds results are reported on."""
     num_envs: int = 100
     """Arenas run together (must divide episodes)."""
@@ -183,7 +183,7 @@ class TrainConfig:
     optimizer, counters or curriculum), a fine-tune. A checkpoint trained without
     ``observation.movers`` or ``observation.assignment`` starts a network that has them as the same
     policy (the trunk's mover columns, the goal layer's assigned columns zero). Ignored when the run resumes (its own checkpoint holds the weights)."""
-    seed: Seed = 0
+    seed: int = 0
     """Seeds torch, the environments and the collector."""
     device: str = "cpu"
     """Where the model trains and the environments run."""
@@ -271,6 +271,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     need(v.num_envs >= 1 and v.episodes % v.num_envs == 0, "eval.num_envs",
          f"must be >= 1 and divide eval.episodes={v.episodes}, got {v.num_envs}")
     need(_is_device(cfg.device), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
+    for key, seed in (("seed", cfg.seed), ("eval.seed", cfg.eval.seed)):  # here, not in the dataclass: stored configs load
+        need(0 <= seed < 2**63, key, f"must be an integer in [0, 2**63), got {seed}")
     from mrta.train.losses import check_loss_kwargs, loss_class
 
     check_loss_kwargs(loss_class(p.loss), p.loss_kwargs)

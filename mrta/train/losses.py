@@ -77,19 +77,33 @@ def loss_class(name: str) -> type[LossModule]:
     raise ConfigError(f"ppo.loss: unknown loss {name!r} (known: {sorted(LOSSES)}, or 'package.module:Class')")
 
 
-def loss_arguments(cls: type[LossModule]) -> set[str]:
-    """The keyword arguments a loss class's constructors name, its parents' included."""
+TORCHRL_ALIASES = {"critic_coef", "entropy_coef"}
+"""The deprecated spellings torchrl's PPO and A2C losses still read from their ``**kwargs``."""
+
+
+def loss_arguments(cls: type[LossModule]) -> set[str] | None:
+    """The keyword arguments a loss class's constructors name, its parents' included; None when
+    a constructor outside torchrl takes ``**kwargs`` (a user's loss may read any name)."""
     import inspect
 
     named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    return {n for klass in cls.__mro__ if issubclass(klass, LossModule) and "__init__" in vars(klass)
-            for n, p in inspect.signature(klass.__init__).parameters.items() if p.kind in named and n != "self"}
+    names = set(TORCHRL_ALIASES)
+    for klass in cls.__mro__:
+        if not (issubclass(klass, LossModule) and "__init__" in vars(klass)):
+            continue
+        params = inspect.signature(klass.__init__).parameters
+        if any(p.kind == inspect.Parameter.VAR_KEYWORD for p in params.values()) and not klass.__module__.startswith("torchrl."):
+            return None
+        names |= {n for n, p in params.items() if p.kind in named and n != "self"}
+    return names
 
 
 def check_loss_kwargs(cls: type[LossModule], loss_kwargs: dict[str, Any]) -> None:
     """``ConfigError`` for a ``ppo.loss_kwargs`` key the loss does not name: torchrl's losses take
     ``**kwargs`` and drop names they do not know, so a typo would change nothing silently."""
     accepted = loss_arguments(cls)
+    if accepted is None:
+        return
     unknown = sorted(set(loss_kwargs) - accepted)
     if unknown:
         raise ConfigError(f"unknown key ppo.loss_kwargs.{unknown[0]} for {cls.__name__} (its arguments: {sorted(accepted)})")
