@@ -203,6 +203,13 @@ def test_bad_eval_arguments_exit_non_zero_and_write_nothing(tmp_path, capsys, ar
     assert not out.exists()
 
 
+def test_a_bad_value_in_the_scenario_file_is_named_though_the_protocol_replaces_it(tmp_path, capsys):
+    scenario = tmp_path / "mine.yaml"
+    scenario.write_text("goals:\n  resample: sometimes\n")
+    assert eval_main(["policy=random", f"scenario={scenario}", "episodes=2", "num_envs=2", f"out={tmp_path / 'ev'}"]) == 2
+    assert "goals.resample" in capsys.readouterr().err and not (tmp_path / "ev").exists()
+
+
 def test_eval_writes_only_into_a_new_or_empty_directory(tmp_path, capsys):
     args = ["policy=random", "scenario=single", "episodes=2", "num_envs=2", "compile=false", "plot_episodes=0",
             "gif_episodes=0", "progress_bar=false"]

@@ -122,6 +122,9 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
             raise ConfigError(str(e)) from None
     if cfg.stage:
         stage_overrides(cfg)
+    from mrta.envs import load_scenario
+
+    load_scenario(cfg.scenario)  # the file's own values too, where the protocol or overrides replace them
     return cfg
 
 
