@@ -12,6 +12,7 @@ import dataclasses
 import math
 import numbers
 import os
+import shutil
 import signal
 import sys
 import types
@@ -36,20 +37,48 @@ def first_line(e: BaseException) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
-def new_output(key: str, path: str | Path, *, directory: bool = False) -> Path:
+def new_output(key: str, path: str | Path, *, directory: bool = False, empty: bool = False) -> Path:
     """``path`` checked as a command's new output (``key`` names it in errors): ``ConfigError``
     when a file already stands there (a directory too, unless ``directory``: a directory output
-    may exist), or where one of its parent directories would go. Checked before the work runs,
-    so bad output paths fail in one line and nothing is overwritten."""
+    may exist, and with ``empty`` only an empty one), or where one of its parent directories
+    would go. Checked before the work runs, so bad output paths fail in one line and nothing is
+    overwritten."""
     p = Path(path)
     if p.exists() and not (directory and p.is_dir()):
         raise ConfigError(f"{key}={p} exists: choose another {'directory' if directory else 'file'}")
+    try:
+        if empty and p.is_dir() and any(p.iterdir()):  # an earlier report, its pictures or a user's files
+            raise ConfigError(f"{key}={p} exists and is not an empty directory: choose another {key}=")
+    except PermissionError as e:
+        raise ConfigError(f"{key}={p}: cannot read the directory ({e.strerror})") from None
     for parent in p.parents:
         if parent.exists():
             if not parent.is_dir():
                 raise ConfigError(f"{key}={p}: {parent} is a file, not a directory")
             break
     return p
+
+
+@contextlib.contextmanager
+def undone_on_failure(path: str | Path, *, existed: bool) -> typing.Iterator[None]:
+    """If the block raises (or is interrupted), ``path`` goes back to how the command found it:
+    removed (``existed`` False: the command made it), or emptied (an empty directory before). No
+    half-written output stays, and the same command can run again."""
+    p = Path(path)
+    try:
+        yield
+    except BaseException:
+        if p.is_dir():
+            if not existed:
+                shutil.rmtree(p, ignore_errors=True)
+            for f in p.iterdir() if existed else ():
+                if f.is_dir():
+                    shutil.rmtree(f, ignore_errors=True)
+                else:
+                    f.unlink(missing_ok=True)
+        elif not existed:
+            p.unlink(missing_ok=True)
+        raise
 
 
 def load_yaml(path: str | Path, what: str) -> dict[str, Any]:

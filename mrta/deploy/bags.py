@@ -17,7 +17,6 @@ episodes with it). numpy, onnxruntime and rosbags only.
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -324,7 +323,14 @@ def main(argv: list[str] | None = None) -> int:
     [stop_distance=M] [mover_shield=S] [stall_recovery=S] [held_goal_margin=M] [mover_shield_tracks=scan]``"""
     import sys
 
-    from mrta.config import ConfigError, build, cli_args, new_output, parse_overrides
+    from mrta.config import (
+        ConfigError,
+        build,
+        cli_args,
+        new_output,
+        parse_overrides,
+        undone_on_failure,
+    )
 
     args = cli_args(argv, main.__doc__)
     if args is None:
@@ -354,18 +360,11 @@ def main(argv: list[str] | None = None) -> int:
             value = getattr(cfg, key)
             if value is not None and not (math.isfinite(value) and value > 0):  # the builder has checked it is a number
                 raise ConfigError(f"{key} must be > 0 and finite, got {value!r}")
-        try:
+        with undone_on_failure(cfg.out, existed=False):  # no half-written bag
             done = replay(cfg.bag, cfg.policy, cfg.out, robots=list(cfg.robots), goals=goals, tracks=cfg.tracks,
                           stop_distance=cfg.stop_distance, mover_shield=cfg.mover_shield,
                           stall_recovery=cfg.stall_recovery, held_goal_margin=cfg.held_goal_margin,
                           mover_shield_tracks=cfg.mover_shield_tracks)
-        except BaseException:  # no half-written bag: out did not exist before this run
-            out = Path(cfg.out)
-            if out.is_dir():  # a ROS 2 bag
-                shutil.rmtree(out, ignore_errors=True)
-            else:
-                out.unlink(missing_ok=True)
-            raise
     except (ConfigError, FileNotFoundError, FileExistsError, ValueError) as e:
         print(f"replay_bag: error: {e}", file=sys.stderr)
         return 2

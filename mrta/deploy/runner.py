@@ -307,7 +307,8 @@ class PolicyRunner:
                  mover_shield_tracks: str | None = None) -> None:
         self.session = open_actor(onnx_path)
         self.spec = scenario if scenario is not None else read_scenario(self.session)
-        missing = [k for k in SCENARIO_SECTIONS if not isinstance(self.spec.get(k) if isinstance(self.spec, dict) else None, dict)]
+        sections = self.spec if isinstance(self.spec, dict) else {}
+        missing = [k for k in SCENARIO_SECTIONS if not isinstance(sections.get(k), dict)]
         if missing:
             raise ValueError(f"scenario has no {missing[0]!r} section: pass a scenario as a dict (mrta.config.to_dict "
                              "of a ScenarioSpec), or leave it out to read the ONNX file's")

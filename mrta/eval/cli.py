@@ -33,6 +33,7 @@ from mrta.config import (
     print_result,
     sigterm_as_interrupt,
     to_dict,
+    undone_on_failure,
 )
 from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
@@ -265,12 +266,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
     from mrta.eval.runner import run_episodes
 
     out = out_dir(cfg)
-    try:
-        if out.exists() and (not out.is_dir() or any(out.iterdir())):  # an earlier report, its pictures or a user's files
-            raise FileExistsError(f"out={out} exists and is not an empty directory: choose another out=")
-    except PermissionError as e:
-        raise ConfigError(f"out={out}: cannot read the directory ({e.strerror})") from None
-    new_output("out", out, directory=True)  # no file where one of its parents would go
+    new_output("out", out, directory=True, empty=True)
     existed = out.exists()
     env, policy = build_run(cfg)
     steal = StealMeter()
@@ -292,7 +288,7 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         rates = {cfg.backend: report, other: summarize(res.episodes, wall_seconds=res.wall_seconds, seed=cfg.seed)}
         report["sim_to_sim"] = {name: {k: rates[name][k] for k in GAP_KEYS} for name in ("torch", "pymunk")}
         report["sim_to_sim"]["success_gap"] = rates["torch"]["success_rate"] - rates["pymunk"]["success_rate"]
-    try:  # out was empty or absent: what a failed write leaves goes, so the same command can run again
+    with undone_on_failure(out, existed=existed):  # out was absent or empty
         out.mkdir(parents=True, exist_ok=True)
         backend_picture = env.backend_picture(0)  # arena 0 as the backend holds it at the end of the run
         if backend_picture is not None:
@@ -311,12 +307,6 @@ def evaluate(cfg: EvalConfig) -> dict[str, Any]:
         tmp = out / "report.json.tmp"
         tmp.write_text(json.dumps(report, indent=2))
         tmp.replace(out / "report.json")
-    except BaseException:
-        for f in out.iterdir() if out.is_dir() else ():
-            f.unlink(missing_ok=True)
-        if not existed and out.is_dir():
-            out.rmdir()
-        raise
     env.close()
     return report
 

@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
-import shutil
 import signal
 import sys
+from contextlib import nullcontext
 
-from mrta.config import ConfigError, cli_args, held_interrupts, sigterm_as_interrupt
+from mrta.config import (
+    ConfigError,
+    cli_args,
+    held_interrupts,
+    sigterm_as_interrupt,
+    undone_on_failure,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,12 +48,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise
             except OSError as e:  # runs_dir is a file, a read-only disk
                 raise ConfigError(f"runs_dir={cfg.runs_dir}: cannot create the run directory ({e.strerror or e})") from None
-            try:
+            # a new run's directory was made just now (only its config.yaml): it goes if the trainer cannot be built
+            with undone_on_failure(run_dir, existed=False) if resume_from is None else nullcontext():
                 trainer = Trainer(cfg, run_dir, resume_from=resume_from)
-            except BaseException:
-                if resume_from is None:  # created by prepare_run_dir just now: only its config.yaml and empty logs
-                    shutil.rmtree(run_dir, ignore_errors=True)
-                raise
         except (ConfigError, FileExistsError, FileNotFoundError) as e:
             print(f"mrta-train: error: {e}", file=sys.stderr)
             return 2

@@ -17,7 +17,17 @@ import yaml
 
 from mrta.collectors.ray import RayConfig
 from mrta.collectors.ray import check as check_ray
-from mrta.config import ConfigError, build, load_yaml, merge, nest, parse_overrides, to_dict
+from mrta.config import (
+    ConfigError,
+    Seed,
+    build,
+    coerce,
+    load_yaml,
+    merge,
+    nest,
+    parse_overrides,
+    to_dict,
+)
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "configs" / "train"
 
@@ -272,7 +282,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
          f"must be >= 1 and divide eval.episodes={v.episodes}, got {v.num_envs}")
     need(_is_device(cfg.device), "device", f"must be cpu or cuda[:N], got {cfg.device!r}")
     for key, seed in (("seed", cfg.seed), ("eval.seed", cfg.eval.seed)):  # here, not in the dataclass: stored configs load
-        need(0 <= seed < 2**63, key, f"must be an integer in [0, 2**63), got {seed}")
+        coerce(seed, Seed, key)
     from mrta.train.losses import check_loss_kwargs, loss_class
 
     check_loss_kwargs(loss_class(p.loss), p.loss_kwargs)
