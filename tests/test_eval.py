@@ -433,6 +433,9 @@ def test_paired_comparison_matches_episodes_and_reports_the_makespan_ratio(tmp_p
         (tmp_path / name / "episodes.jsonl").write_text(text)
         assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / name}"]) == 2
         assert message in capsys.readouterr().err
+    (tmp_path / "f" / "episodes.jsonl").mkdir(parents=True)  # a directory where the records belong
+    assert compare_main([f"a={tmp_path / 'a'}", f"b={tmp_path / 'f'}"]) == 2
+    assert "is a directory, not the episode records" in capsys.readouterr().err
     for args, message in ((["a=x"], "missing key 'b'"), (["a=x", "b=y", "c=z"], "unknown key 'c'")):
         assert compare_main(args) == 2
         err = capsys.readouterr().err

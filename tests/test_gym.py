@@ -56,3 +56,12 @@ def test_torchrl_gymenv_wraps_it():
     env = GymEnv(ENV_ID, scenario="single")
     check_env_specs(env)
     assert env.rollout(4)["next", "reward"].shape == (4, 1)
+
+
+def test_human_render_mode_goes_through_gymnasiums_window_wrapper():
+    from mrta.envs.gym import MultiRobotGymEnv
+
+    env = gymnasium.make(ENV_ID, render_mode="human")  # gymnasium wraps an rgb_array env itself
+    assert isinstance(env, gymnasium.wrappers.HumanRendering) and env.unwrapped.render_mode == "rgb_array"
+    with pytest.raises(ValueError, match="HumanRendering"):  # built directly, the error names it
+        MultiRobotGymEnv(render_mode="human")

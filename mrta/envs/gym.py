@@ -29,7 +29,9 @@ def one_arena_env(owner: str, scenario: str | dict, render_mode: str | None, ove
     checking ``render_mode`` and that every override names a scenario section (a plain
     TypeError, which wrappers such as torchrl's GymEnv expect)."""
     if render_mode not in (None, "rgb_array"):
-        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        hint = " (for a window: gymnasium.wrappers.HumanRendering around render_mode='rgb_array')" if (
+            render_mode == "human" and owner == "MultiRobotGymEnv") else ""
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}{hint}")
     sections = {f.name for f in dataclasses.fields(ScenarioSpec)}
     for key in overrides:
         if key.split(".")[0] not in sections:

@@ -39,6 +39,8 @@ def read_episodes(run: str | Path) -> list[dict[str, Any]]:
     path = Path(run)
     if path.is_dir():
         path = path / "episodes.jsonl"
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, not the episode records of scripts/eval.py")
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (run scripts/eval.py with out={run} first)")
     try:
