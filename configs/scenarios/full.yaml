@@ -10,7 +10,7 @@ robots:
   max_linear_speed: 0.26        # m/s at action +1 (Waffle Pi limit)
   max_angular_speed: 1.82       # rad/s at action +1 (Waffle Pi limit)
   stop_distance: null           # collision monitor margin (m): linear speed capped short of the scan's returns; null: off
-  mover_shield: null            # mover shield horizon (s; privileged: true mover velocities): unsafe commands replaced; null: off
+  mover_shield: null            # mover shield horizon (s): unsafe commands replaced; the movers it reads: mover_shield_tracks; null: off
   mover_shield_tracks: simulator  # movers the shield reads: simulator (true, or played by the keys below) | scan (each robot's own tracks from its scans)
   mover_shield_margin: 0.05     # free distance (m) to every mover a command must keep over the horizon to pass
   mover_shield_delay: 0.0       # age (s) of the mover tracks the shield reads (a tracker's latency), brought forward to now; 0: current

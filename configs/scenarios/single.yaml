@@ -1,4 +1,5 @@
-# One robot, one goal, empty arena: the first curriculum stage and the learning check.
+# One robot, one goal, empty arena (like the curriculum's first stage, which limits episodes to
+# 30 s): the learning check and the smoke preset.
 name: single                    # scenario name, shown in logs
 robots:
   slots: 4                      # keep the full task's agent slots so a policy transfers

@@ -1,6 +1,5 @@
 # Default training preset: many arenas, few large gradient steps in bfloat16 where the CPU has
-# AMX or AVX512-BF16 (20,000 agent-steps/s on a 2-core CPU with AMX, 10,000 with AVX512-BF16:
-# benchmarks/RESULTS.md). Every key: mrta/train/config.py. `sample_efficient` is the older,
+# AMX or AVX512-BF16 (its throughput on each kind of CPU: benchmarks/RESULTS.md). Every key: mrta/train/config.py. `sample_efficient` is the older,
 # slower-per-frame preset.
 exp_name: run                 # runs/<exp_name>/
 runs_dir: runs                # parent of run directories
@@ -14,7 +13,7 @@ env:
     robots:
       max_reverse_speed: 0.0  # linear bins 0 .. 0.26 m/s, forward only (a TurtleBot3 drives forward)
     observation:
-      lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
+      lidar_bins: 90          # min-pool 360 beams to 90 bins (a smaller lidar encoder)
     reward:
       terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
         assigned_progress: {weight: 1.0}         # 10 x metres gained towards the goal the team's matching assigns
@@ -56,7 +55,7 @@ ppo:
   minibatch_size: 4096        # acting agent-steps per gradient step
   microbatch_size: 0          # agent-steps per forward/backward within a minibatch, gradients summed (0: all at once)
   lr: 0.001                   # Adam learning rate (few, large steps)
-  lr_decay: 0.97              # lr factor per lr_decay_steps optimizer steps (1: constant); ~0.15 after 2 h
+  lr_decay: 0.97              # lr factor per lr_decay_steps optimizer steps (1: constant)
   lr_decay_steps: 1000        # optimizer steps per lr_decay factor
   max_grad_norm: 0.5          # gradient clipping
   clip_epsilon: 0.2           # PPO clip range

@@ -1,4 +1,4 @@
-# The default preset until 2026-12-14: 64 arenas, 8 epochs of 1024-sample minibatches, float32.
+# Fewer arenas, more gradient steps: 64 arenas, 8 epochs of 1024-sample minibatches, float32.
 # More gradient steps per sample (fewer frames to a result, about 5x slower per frame than
 # `default`); it trained the earlier 8.66 M-frame full-task policy (docs/curriculum.md). Every
 # key: mrta/train/config.py.
@@ -12,7 +12,7 @@ env:
   scenario: full              # configs/scenarios/<name>.yaml or a path
   overrides:                  # scenario overrides (configs/scenarios keys)
     observation:
-      lidar_bins: 90          # min-pool 360 beams to 90 bins: trains 4x faster
+      lidar_bins: 90          # min-pool 360 beams to 90 bins (a smaller lidar encoder)
     reward:
       terms:                  # replaces the paper's eq. 4-8, which pay for hovering near a goal
         progress: {weight: 1.0}                  # 10 x metres gained towards the nearest goal

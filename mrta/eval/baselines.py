@@ -88,6 +88,10 @@ class DynamicWindowController:
         now = torch.where(lidar < self.range_max - 1e-3, lidar, 1e3).amin(-1, keepdim=True) - self.radius
         ok = (clearance > self.margin) | ((clearance >= now - 1e-3) & (clearance > 0.01))
         cost = torch.where(ok, cost, torch.inf)
+        # Ties go to the first action: the turns in place (which all end where they start) to the
+        # fastest clockwise one. Turning the same way every time walks a blocked robot around
+        # what stands between it and its goal; facing the goal instead leaves it stalled there
+        # (docs/results.md, the baselines' notes).
         best = cost.argmin(-1)
         lin, ang = self.lin_index[best], self.ang_index[best]
         # nothing safe: turn in place towards the most open direction
