@@ -37,6 +37,15 @@ def first_line(e: BaseException) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
+def require_extra(module: str, what: str, extra: str) -> None:
+    """A ``ConfigError`` of one line, before any work, where ``what`` needs ``module``: an
+    optional dependency (of ``mrta[extra]``) that is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec(module) is None:
+        raise ConfigError(f"{what} needs {module}, which is not installed: pip install 'mrta[{extra}]'")
+
+
 def new_output(key: str, path: str | Path, *, directory: bool = False, empty: bool = False) -> Path:
     """``path`` checked as a command's new output (``key`` names it in errors): ``ConfigError``
     when a file already stands there (a directory too, unless ``directory``: a directory output

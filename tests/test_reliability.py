@@ -167,6 +167,22 @@ def test_bad_policy_files_and_bags_are_one_line(tmp_path):
         assert not out.exists()
 
 
+@pytest.mark.parametrize(("missing", "command", "extra"), [("onnxscript", "export", "export"), ("onnx", "export", "export"),
+                                                        ("rosbags", "replay", "deploy"), ("onnxruntime", "replay", "deploy")])
+def test_a_missing_optional_dependency_names_its_extra(tmp_path, capsys, monkeypatch, missing, command, extra):
+    from mrta.deploy.bags import main as replay_main
+
+    monkeypatch.setitem(sys.modules, missing, None)  # as if not installed
+    out = tmp_path / "out"
+    if command == "export":
+        code = export_main([f"checkpoint={SHIPPED}", "format=onnx", f"out={out}.onnx"])
+    else:
+        code = replay_main([f"bag={tmp_path}", f"policy={ROOT / 'pretrained' / 'mrta_full_task_actor.onnx'}", f"out={out}"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and f"needs {missing}" in err and f"mrta[{extra}]" in err and len(err.splitlines()) == 1, err
+    assert not list(tmp_path.iterdir())
+
+
 # -- one run directory, one writer -----------------------------------------------------------------
 def test_a_second_training_process_on_a_running_directory_is_refused(tmp_path, capsys):
     assert train_main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=r"]) == 0

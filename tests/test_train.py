@@ -171,6 +171,18 @@ def test_resume_continues_counters_optimizer_and_lr(tmp_path):
     assert second["optimizer"]["state"][0]["step"] == 2 * first["optimizer"]["state"][0]["step"]
 
 
+def test_resume_under_another_loss_is_one_line_and_leaves_no_directory(tmp_path, capsys):
+    assert main(smoke(tmp_path, "exp_name=src")) == 0
+    capsys.readouterr()
+    ckpt = tmp_path / "src" / "checkpoints" / "last.pt"
+    assert main(smoke(tmp_path, "exp_name=other", f"resume={ckpt}", "ppo.loss=KLPENPPOLoss")) == 2
+    err = capsys.readouterr().err
+    assert "does not fit this configuration" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "other").exists()  # the directory resume=PATH made is gone again
+    assert main(smoke(tmp_path, "exp_name=src", "resume=auto", "ppo.loss=KLPENPPOLoss")) == 2
+    assert (tmp_path / "src" / "checkpoints" / "last.pt").exists()  # an existing run stays as it was
+
+
 def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
     assert main(smoke(tmp_path, "exp_name=keep")) == 0
     marker = tmp_path / "keep" / "checkpoints" / "last.pt"

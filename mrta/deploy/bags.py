@@ -329,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
         cli_args,
         new_output,
         parse_overrides,
+        require_extra,
         undone_on_failure,
     )
 
@@ -337,6 +338,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         cfg = build(ReplayConfig, parse_overrides(args))
+        for module in ("onnxruntime", "rosbags"):
+            require_extra(module, "scripts/replay_bag.py", "deploy")
         for key in ("bag", "policy", "out"):
             if not getattr(cfg, key):
                 raise ConfigError(f"{key}= is required")

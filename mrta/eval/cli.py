@@ -31,11 +31,12 @@ from mrta.config import (
     new_output,
     parse_overrides,
     print_result,
+    require_extra,
     sigterm_as_interrupt,
     to_dict,
     undone_on_failure,
 )
-from mrta.eval.navground import BEHAVIORS, TUNED, MissingExtraError, NavgroundParams
+from mrta.eval.navground import BEHAVIORS, TUNED, NavgroundParams
 from mrta.eval.runner import PROTOCOLS
 from mrta.host import StealMeter
 
@@ -115,12 +116,7 @@ def load_eval_config(args: list[str] | dict[str, Any]) -> EvalConfig:
         raise ConfigError(f"navground.* applies to policy=orca|hl|hrvo, not policy={cfg.policy}")
     navground_params(cfg)
     if cfg.policy in BEHAVIORS:
-        from mrta.eval.navground import _navground
-
-        try:
-            _navground()
-        except MissingExtraError as e:
-            raise ConfigError(str(e)) from None
+        require_extra("navground", "policy=orca|hl|hrvo", "baselines")
     if cfg.stage:
         stage_overrides(cfg)
     from mrta.envs import load_scenario

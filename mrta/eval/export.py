@@ -25,7 +25,7 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
-from mrta.config import ConfigError, build, cli_args, new_output, parse_overrides
+from mrta.config import ConfigError, build, cli_args, new_output, parse_overrides, require_extra
 from mrta.deploy.runner import (
     ACTOR_INPUTS as INPUT_NAMES,  # the input names: one definition, the runner's
 )
@@ -173,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError("checkpoint=PATH is required")
         if not cfg.out:
             raise ConfigError("out=FILE is required")
+        if cfg.format == "onnx":
+            for module in ("onnx", "onnxscript"):
+                require_extra(module, "format=onnx", "export")
         new_output("out", cfg.out)
         path = export(cfg.checkpoint, cfg.format, cfg.out)
     except (ConfigError, FileNotFoundError) as e:  # CheckpointError is a ConfigError

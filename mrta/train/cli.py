@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 from contextlib import nullcontext
+from pathlib import Path
 
 from mrta.config import (
     ConfigError,
@@ -42,14 +43,16 @@ def main(argv: list[str] | None = None) -> int:
             check_backend(cfg)
             if collector_backend(cfg.collector) == "ray":
                 owns_ray = init_ray(cfg.ray)  # an unreachable cluster is refused before the run directory exists
+            existed = (Path(cfg.runs_dir) / cfg.exp_name).exists()
             try:
                 run_dir, resume_from = prepare_run_dir(cfg)
             except (FileExistsError, FileNotFoundError):
                 raise
             except OSError as e:  # runs_dir is a file, a read-only disk
                 raise ConfigError(f"runs_dir={cfg.runs_dir}: cannot create the run directory ({e.strerror or e})") from None
-            # a new run's directory was made just now (only its config.yaml): it goes if the trainer cannot be built
-            with undone_on_failure(run_dir, existed=False) if resume_from is None else nullcontext():
+            # a run directory made just now (a new run's, or resume=PATH's into a new exp_name) goes if
+            # the trainer cannot be built; one that existed is left as it was
+            with undone_on_failure(run_dir, existed=False) if not existed else nullcontext():
                 trainer = Trainer(cfg, run_dir, resume_from=resume_from)
         except (ConfigError, FileExistsError, FileNotFoundError) as e:
             print(f"mrta-train: error: {e}", file=sys.stderr)

@@ -263,16 +263,22 @@ class Trainer:
         }
 
     def load_state(self, state: dict[str, Any], source: str | Path = "state") -> None:
-        """Continue from ``state`` (``self.state()`` of a checkpoint ``source``)."""
+        """Continue from ``state`` (``self.state()`` of a checkpoint ``source``); a
+        ``CheckpointError`` of one line where it does not fit this configuration (another network,
+        loss, optimizer or curriculum)."""
         restore(self.model, state["model"], source)
-        self.optim.load_state_dict(state["optimizer"])
-        self.sched.load_state_dict(state["scheduler"])
-        self.loss.load_state_dict(state["loss"])
-        self.counters = Counters(**state["counters"])
-        self.streams.load_state_dict(state["rng"])
-        self.curriculum_state = state.get("curriculum")
-        if self.scheduler is not None and self.curriculum_state is not None:
-            self.scheduler.load_state_dict(self.curriculum_state)
+        try:
+            self.optim.load_state_dict(state["optimizer"])
+            self.sched.load_state_dict(state["scheduler"])
+            self.loss.load_state_dict(state["loss"])
+            self.counters = Counters(**state["counters"])
+            self.streams.load_state_dict(state["rng"])
+            self.curriculum_state = state.get("curriculum")
+            if self.scheduler is not None and self.curriculum_state is not None:
+                self.scheduler.load_state_dict(self.curriculum_state)
+        except (KeyError, TypeError, ValueError, RuntimeError) as e:
+            raise CheckpointError(f"resume from {source}: its run does not fit this configuration "
+                                  f"(changed ppo.loss or curriculum?): {first_line(e)[:300]}") from None
 
     # -- the algorithm -------------------------------------------------------------------------
     def values(self, root: TensorDictBase) -> None:
