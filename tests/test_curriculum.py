@@ -28,8 +28,9 @@ def outcomes(success, stage=0, collision=None):
     return EpisodeOutcomes(
         stage_id=torch.full((n,), stage), success=success,
         collision=torch.zeros(n, dtype=torch.bool) if collision is None else torch.tensor(collision),
-        timeout=~success, goal_rate=success.float(), mean_reward=success.float() * 100,
-        cause=torch.zeros(n, 2, dtype=torch.long),
+        timeout=~success, goal_rate=success.float(),
+        robot_return=torch.stack((success.float() * 100, torch.zeros(n)), -1),  # robot 1 not in the episode
+        in_episode=torch.tensor([[True, False]]).expand(n, 2), cause=torch.zeros(n, 2, dtype=torch.long),
     )
 
 
@@ -256,3 +257,23 @@ def test_smoke_preset_runs_the_default_curriculum(tmp_path):
     """The smoke preset's scenario has no obstacle slots; the curriculum's stages size them."""
     assert main(["preset=smoke", f"runs_dir={tmp_path}", "exp_name=cur", "curriculum=default"]) == 0
     assert load(tmp_path / "cur" / "checkpoints" / "last.pt")["curriculum"]["stage"] == 0
+
+
+def test_the_logged_episode_reward_is_the_curriculums_mean_reward_measure():
+    """One definition: a 1-robot episode (return 10) and a 4-robot one (returns 0) read 5.0 in both
+    (the mean over episodes of each episode's robot mean), not 2.0 (the mean over robot-episodes)."""
+    from tensordict import TensorDict
+
+    from mrta.train.trainer import episode_stats
+
+    used = torch.tensor([[True, False, False, False], [True, True, True, True]])
+    out = EpisodeOutcomes(
+        stage_id=torch.zeros(2), success=torch.ones(2, dtype=torch.bool), collision=torch.zeros(2, dtype=torch.bool),
+        timeout=torch.zeros(2, dtype=torch.bool), goal_rate=torch.ones(2),
+        robot_return=torch.tensor([[10.0, 0, 0, 0], [0, 0, 0, 0]]), in_episode=used, cause=torch.zeros(2, 4, dtype=torch.long))
+    data = TensorDict({"agents": {"active": torch.ones(1, 1, 4, 1, dtype=torch.bool)},
+                       "next": {"agents": {"reward_terms": {"goal": torch.ones(1, 1, 4, 1)}}}}, batch_size=[1, 1])
+    stats = episode_stats(data, out)
+    assert float(out.measure("mean_reward").mean()) == stats["episode_reward"] == 5.0
+    assert stats["episode_reward/robot_0"] == 5.0 and stats["episode_reward/robot_1"] == 0.0
+    assert stats["reward_terms/goal"] == 1.0

@@ -27,13 +27,25 @@ class EpisodeOutcomes:
     """Truncated at T_max."""
     goal_rate: torch.Tensor
     """Fraction of the episode's goals that robots claimed."""
-    mean_reward: torch.Tensor
-    """Return per robot, averaged over the episode's robots."""
+    robot_return: torch.Tensor
+    """``[n, R]`` each robot's return (0 for a slot not in the episode)."""
+    in_episode: torch.Tensor
+    """``[n, R]`` the slots that took part in the episode."""
     cause: torch.Tensor
     """``[n, R]`` what each robot first hit (a ``CONTACT_CAUSES`` code; 0: nothing, or no robot)."""
 
     def __len__(self) -> int:
         return int(self.stage_id.numel())
+
+    @property
+    def mean_reward(self) -> torch.Tensor:
+        """``[n]`` the return per robot, averaged over the episode's robots."""
+        return (self.robot_return * self.in_episode).sum(-1) / self.in_episode.sum(-1).clamp_min(1)
+
+    def robot_mean_reward(self) -> dict[int, float]:
+        """Per robot slot that took part in some episode, its mean return over those episodes."""
+        used = self.in_episode
+        return {r: float(self.robot_return[:, r][used[:, r]].mean()) for r in range(used.shape[-1]) if used[:, r].any()}
 
     def measure(self, name: str) -> torch.Tensor:
         """The per-episode values a measure averages (rates as 0/1 floats)."""
@@ -65,13 +77,13 @@ class EpisodeOutcomes:
         goals = agents["observation", "goal_mask"].any(1).sum(-1)  # [n] active goals
         claimed_goal = agents["claimed_goal"].squeeze(-1).masked_fill(~used, -1)
         reward = agents.get(EPISODE_REWARD[1]).squeeze(-1) if EPISODE_REWARD[1] in agents.keys() else torch.zeros(used.shape)
-        mean_reward = (reward * used).sum(-1) / used.sum(-1).clamp_min(1)
         return cls(
             stage_id=nxt["stage_id"].squeeze(-1)[done],
             success=nxt["success"].squeeze(-1)[done],
             collision=nxt["episode_collision"].squeeze(-1)[done],
             timeout=nxt["truncated"].squeeze(-1)[done],
             goal_rate=goal_fraction(claimed_goal, goals).float(),
-            mean_reward=mean_reward,
+            robot_return=reward * used,
+            in_episode=used,
             cause=agents["episode_collision_cause"].squeeze(-1),
         )

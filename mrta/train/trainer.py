@@ -28,7 +28,6 @@ from tensordict.nn import set_composite_lp_aggregate
 from torchrl.objectives.value import GAE
 
 from mrta.collectors import EnvFactory, batches, make_collector, push_stage
-from mrta.collectors.factory import EPISODE_REWARD
 from mrta.collectors.ray import WorkerDied
 from mrta.config import ConfigError, first_line, merge, to_dict
 from mrta.curriculum import CurriculumScheduler, EpisodeOutcomes, load_curriculum
@@ -70,25 +69,18 @@ class Counters:
 
 
 def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, float]:
-    """Outcomes of the episodes that ended in this batch (``outcomes``, the curriculum's own),
-    and the mean of each reward term."""
-    nxt = data["next"]
-    done = nxt["done"].squeeze(-1)  # [N, T]
+    """Outcomes of the episodes that ended in this batch (``outcomes``, the curriculum's own:
+    ``episode_reward`` is its ``mean_reward`` measure), and the mean of each reward term."""
     out: dict[str, float] = {}
-    n = len(outcomes)
-    active_slot = nxt["agents", "slot_active"].squeeze(-1)  # [N, T, R] robots in the episode
-    if n:
+    if n := len(outcomes):
         out["episodes"] = n
-        for name in ("success_rate", "collision_rate", "timeout_rate"):
-            out[name] = float(outcomes.measure(name).mean())
+        for name in ("success_rate", "collision_rate", "timeout_rate", "mean_reward"):
+            out["episode_reward" if name == "mean_reward" else name] = float(outcomes.measure(name).mean())
         for name, hit in outcomes.collision_by_cause().items():
             out[f"collision_rate/{name}"] = float(hit.mean())
-        ep_reward = nxt[EPISODE_REWARD].squeeze(-1)[done]  # [n, R]
-        used = active_slot[done]
-        out["episode_reward"] = float(ep_reward[used].mean()) if used.any() else 0.0
-        for r in range(ep_reward.shape[-1]):
-            if used[:, r].any():
-                out[f"episode_reward/robot_{r}"] = float(ep_reward[:, r][used[:, r]].mean())
+        for r, value in outcomes.robot_mean_reward().items():
+            out[f"episode_reward/robot_{r}"] = value
+    nxt = data["next"]
     acting = data["agents", "active"].squeeze(-1)
     terms = nxt["agents", "reward_terms"]
     for name in terms.keys():
