@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from mrta.config import ConfigError, build, cli_args, parse_overrides, print_result
+from mrta.eval.metrics import bootstrap_ci
 
 
 @dataclass(frozen=True)
@@ -70,16 +71,15 @@ def paired(a: list[dict[str, Any]], b: list[dict[str, Any]], *, resamples: int =
     keys = sorted(ka)
     sa = np.array([ka[k]["success"] for k in keys], dtype=float)
     sb = np.array([kb[k]["success"] for k in keys], dtype=float)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(keys), size=(resamples, len(keys)))
-    diff = (sa - sb)[idx].mean(1)
+    rng = np.random.default_rng(seed)  # one stream for every interval below, in this order
+    diff_ci = bootstrap_ci(sa - sb, resamples=resamples, rng=rng)
     both = [k for k in keys if ka[k]["success"] and kb[k]["success"]]
     out: dict[str, Any] = {
         "episodes": len(keys),
         "success_a": float(sa.mean()),
         "success_b": float(sb.mean()),
         "success_diff": float((sa - sb).mean()),
-        "success_diff_ci95": [float(x) for x in np.quantile(diff, [0.025, 0.975])],
+        "success_diff_ci95": list(diff_ci),
         "both_succeeded": len(both),
         "makespan_a": None, "makespan_b": None, "makespan_ratio": None, "makespan_ratio_ci95": None,
     }

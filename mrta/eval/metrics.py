@@ -9,10 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from scipy.optimize import linear_sum_assignment
-
-from mrta.envs.rules import goal_fraction
 
 
 @dataclass
@@ -66,12 +63,14 @@ class EpisodeLog:
     """``[T + 1, M, 2]`` centres of the episode's moving obstacles, the start included."""
 
 
-def bootstrap_ci(values: np.ndarray, *, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean of ``values``."""
+def bootstrap_ci(values: np.ndarray, *, level: float = 0.95, resamples: int = 2000, seed: int = 0,
+                 rng: np.random.Generator | None = None) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values``, resampled with ``rng`` (a stream
+    the caller goes on drawing from) or a new generator seeded with ``seed``."""
     values = np.asarray(values, dtype=float)
     if values.size == 0:
         return (float("nan"), float("nan"))
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed) if rng is None else rng
     means = values[rng.integers(0, values.size, size=(resamples, values.size))].mean(axis=1)
     lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
     return float(lo), float(hi)
@@ -250,6 +249,11 @@ def episode_record(ep: EpisodeLog) -> dict:
 
 def summarize(episodes: list[EpisodeLog], *, wall_seconds: float | None = None, seed: int = 0) -> dict:
     """The report's numbers for a list of episodes (``wall_seconds``: time the harness ran)."""
+    # imported here: the paired comparison (mrta.eval.compare) reads this module without torch
+    import torch
+
+    from mrta.envs.rules import goal_fraction
+
     if not episodes:
         raise ValueError("no episodes to summarize")
     success = np.array([ep.success for ep in episodes], dtype=float)
