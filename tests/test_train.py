@@ -482,10 +482,9 @@ def test_init_from_starts_a_fine_tune_from_a_checkpoints_weights(tmp_path, capsy
     base = load(path)
     movers = ["env.scenario=full", "env.overrides.observation.movers=2", "collector.total_frames=256"]
     cfg = load_train_config(smoke(tmp_path, "exp_name=ft", f"init_from={path}", *movers))
-    tr = Trainer(cfg, prepare_run_dir(cfg)[0])
-    start = {k: v.clone() for k, v in tr.model.state_dict().items()}
-    tr.collector.shutdown()
-    tr._release()
+    with Trainer(cfg, prepare_run_dir(cfg)[0]) as tr:  # built, never run: leaving the block closes it
+        start = {k: v.clone() for k, v in tr.model.state_dict().items()}
+    Trainer(cfg, tr.run_dir).close()  # the run lock was released: a second trainer takes it
     trunk = "module.0.module.trunk.0.weight"
     for name, p in base["model"].items():
         if name != trunk:

@@ -135,8 +135,8 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, *, resume_from: Path | None = None, callbacks=()) -> None:
         self.cfg, self.run_dir = cfg, run_dir
-        self.lock = RunLock(run_dir)  # one writer per run directory, released when run() ends
-        self._owns_ray = False
+        self.lock = RunLock(run_dir)  # one writer per run directory, released by close()
+        self._owns_ray, self._closed = False, False
         self.streams = RandomStreams(cfg.seed, cuda=torch.device(cfg.device).type == "cuda")
         try:
             with self.streams:
@@ -144,6 +144,27 @@ class Trainer:
         except BaseException:
             self._release()
             raise
+
+    def close(self) -> None:
+        """Stop the collector and the validation environment, close the logger, release the run
+        lock (and Ray, if the trainer started it). ``run()`` ends with it; a trainer built and not
+        run is closed by this, or by leaving ``with Trainer(...) as trainer:``. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.collector.shutdown()
+            if self._validation_env is not None:
+                self._validation_env.close()
+            self.logger.close()
+        finally:
+            self._release()
+
+    def __enter__(self) -> Trainer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _release(self) -> None:
         """What the trainer holds beyond its objects: the run lock, and Ray if it started it."""
@@ -570,11 +591,7 @@ class Trainer:
         finally:
             for sig, old in saved_handlers.items():
                 signal.signal(sig, old)
-            self.collector.shutdown()
-            if self._validation_env is not None:
-                self._validation_env.close()
-            self.logger.close()
-            self._release()
+            self.close()
         return self.counters
 
 
