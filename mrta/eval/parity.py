@@ -28,6 +28,7 @@ from mrta.config import (
     print_result,
     to_dict,
 )
+from mrta.envs.actions import ACTION_BINS
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,9 @@ def run(cfg: ParityConfig) -> dict:
     beams = off = clean_steps = 0
     for k in range(cfg.steps):
         action = envs["torch"].full_action_spec.zero()
-        action["agents", "action", "linear"] = torch.randint(9, 17, (B, R), generator=g)
-        action["agents", "action", "angular"] = torch.randint(0, 17, (B, R), generator=g)
+        # forward bins (above the middle, standing one of symmetric bins) and any turn
+        action["agents", "action", "linear"] = torch.randint(ACTION_BINS // 2 + 1, ACTION_BINS, (B, R), generator=g)
+        action["agents", "action", "angular"] = torch.randint(0, ACTION_BINS, (B, R), generator=g)
         outs = {b: env.step(action.clone())["next"] for b, env in envs.items()}
         for b, out in outs.items():
             hit = out["agents", "collision"].squeeze(-1).any(-1) & open_

@@ -29,7 +29,6 @@ from torchrl.modules import GRUModule, LSTMModule, set_recurrent_mode
 from mrta.models.keys import HIDDEN, IS_INIT, MEMORY, NEXT_STATE, STATE, TIME
 
 Memory = Literal["none", "gru", "lstm"]
-MEMORIES = ("none", "gru", "lstm")
 
 
 def cell_step(rnn: nn.GRU | nn.LSTM, x: Tensor, state: Tensor) -> tuple[Tensor, Tensor]:
