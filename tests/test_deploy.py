@@ -366,7 +366,7 @@ def test_runner_applies_the_scenarios_collision_monitor():
 
 
 def test_runner_applies_the_mover_shield_to_tracked_movers():
-    from mrta.deploy.runner import open_actor, read_scenario, shield_command
+    from mrta.deploy.runner import ShieldSettings, open_actor, read_scenario, shield_command
 
     spec = read_scenario(open_actor(ACTOR))
     plain = PolicyRunner(ACTOR, scenario=spec)
@@ -374,8 +374,8 @@ def test_runner_applies_the_mover_shield_to_tracked_movers():
     poses, goals = np.array([[1.0, 1.0, 0.0]]), np.array([[3.0, 1.0]])
     coming = np.array([[1.0, 0.6, 0.0, 0.2, 0.2]])  # from the right, 0.2 m off its disc, closing at 0.2 m/s
     v, w = plain.reset(empty, poses, goals)
-    expected = shield_command(v, w, poses[0, :2], 0.0, coming, plain.lidar, plain.scan_angles, 3.5, 0.2,
-                              plain.v_max, plain.w_max, 1.0, 0.05, 0.1)
+    expected = shield_command(v, w, poses[0, :2], 0.0, coming, plain.lidar, plain.scan_angles, 3.5,
+                              ShieldSettings(1.0, 0.05, 0.2, plain.v_max, plain.w_max, 0.1))
     assert expected != (v, w)
     shielded = PolicyRunner(ACTOR, mover_shield=1.0)
     assert shielded.reset(empty, poses, goals, movers=coming) == expected

@@ -112,7 +112,7 @@ def test_off_by_default_and_bad_values_are_named():
 
 
 def test_numpy_runner_matches_the_simulator():
-    from mrta.deploy.runner import shield_command
+    from mrta.deploy.runner import ShieldSettings, shield_command
     from mrta.envs.shield import mover_clearance, paths, scan_clearance
 
     g = torch.Generator().manual_seed(0)
@@ -137,8 +137,8 @@ def test_numpy_runner_matches_the_simulator():
     for i in range(n):
         tracks = torch.cat((mov[i], vel[i], torch.full((2, 1), 0.2)), -1).double().numpy()
         theirs = shield_command(float(v[i, 0]), float(w[i, 0]), pos[i, 0].double().numpy(), float(yaw[i, 0]), tracks,
-                                ranges[i, 0].double().numpy(), ANGLES.double().numpy(), 3.5, 0.2, 0.26, 1.82,
-                                1.0, 0.05, 0.1)
+                                ranges[i, 0].double().numpy(), ANGLES.double().numpy(), 3.5,
+                                ShieldSettings(1.0, 0.05, 0.2, 0.26, 1.82, 0.1))
         mine = (ours[0][i, 0].item(), ours[1][i, 0].item())
         changed += mine != (v[i, 0].item(), w[i, 0].item())
         assert theirs == pytest.approx(mine, abs=1e-6) or score(i, *theirs) == pytest.approx(score(i, *mine), abs=1e-4)

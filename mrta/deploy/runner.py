@@ -32,7 +32,7 @@ import math
 import numbers
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -188,16 +188,34 @@ def held_goal_speed(v: float, omega: float, dist: np.ndarray, bearing: np.ndarra
     return monitor_speed(v, omega, np.where(held, dist, 0.0), bearing, tolerance, margin, dt)
 
 
+class ShieldSettings(NamedTuple):
+    """One robot's mover shield, from its scenario (``robots.mover_shield*``)."""
+
+    horizon: float
+    """Seconds a command is held and checked for (``robots.mover_shield``)."""
+    margin: float
+    """Free distance (m) to every mover a command must keep (``robots.mover_shield_margin``)."""
+    radius: float
+    """The robot's disc (m)."""
+    v_max: float
+    """The candidates' largest linear speed (m/s)."""
+    w_max: float
+    """Their largest turn rate (rad/s)."""
+    dt: float
+    """The control period (s)."""
+
+
 def shield_command(v: float, w: float, pos: np.ndarray, yaw: float, tracks: np.ndarray, ranges: np.ndarray,
-                   angles: np.ndarray, range_max: float, radius: float, v_max: float, w_max: float,
-                   horizon: float, margin: float, dt: float) -> tuple[float, float]:
+                   angles: np.ndarray, range_max: float, settings: ShieldSettings) -> tuple[float, float]:
     """One robot's ``mrta.envs.shield.shield`` (the simulator's mover shield): ``(v, w)`` unless
-    holding it for ``horizon`` s brings the disc within ``margin`` of a tracked mover ``tracks``
-    ``[n, 5]`` (x, y, vx, vy, radius) going straight on, else the candidate (the command, then
-    speeds ``{-1, -1/2, 0, 1/2, 1}`` times ``v_max`` by ``w_max``) keeping the largest clearance
-    from the movers and the returns of ``ranges`` (bearings ``angles``) held still."""
+    holding it for ``settings.horizon`` s brings the disc within ``settings.margin`` of a tracked
+    mover ``tracks`` ``[n, 5]`` (x, y, vx, vy, radius) going straight on, else the candidate (the
+    command, then speeds ``{-1, -1/2, 0, 1/2, 1}`` times ``v_max`` by ``w_max``) keeping the
+    largest clearance from the movers and the returns of ``ranges`` (bearings ``angles``, up to
+    ``range_max``) held still."""
     if len(tracks) == 0:
         return v, w
+    horizon, margin, radius, v_max, w_max, dt = settings
     steps = max(1, round(horizon / dt))
     f = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
     grid = np.stack(np.meshgrid(f * v_max, f * w_max, indexing="ij"), -1).reshape(-1, 2)
@@ -338,8 +356,10 @@ class PolicyRunner:
             raise ValueError(f"mover_shield must be a horizon > 0 (s) and finite, got {mover_shield}")
         shield = r.get("mover_shield") if mover_shield is None else mover_shield
         self.mover_shield = None if shield is None else float(shield)
-        """The mover shield's horizon (``robots.mover_shield``; None: off) and margin."""
-        self.shield_margin = float(r.get("mover_shield_margin", 0.05))
+        """The mover shield's horizon (``robots.mover_shield``; None: off)."""
+        self.shield_settings = None if self.mover_shield is None else ShieldSettings(
+            self.mover_shield, float(r.get("mover_shield_margin", 0.05)), float(r["radius"]), self.v_max, self.w_max, self.dt)
+        """Everything the shield reads besides the step's inputs (None: off)."""
         source = r.get("mover_shield_tracks", "simulator") if mover_shield_tracks is None else mover_shield_tracks
         if source not in ("simulator", "scan"):
             raise ValueError(f"mover_shield_tracks must be simulator or scan, got {source!r}")
@@ -522,9 +542,9 @@ class PolicyRunner:
             i = self.robot
             v = held_goal_speed(v, w, self.dist[i], self.bearing[i], self.owner, i, self.tolerance,
                                 self.held_goal_margin, self.dt)
-        if self.mover_shield is not None:  # the simulator's shield, before its monitor
+        if self.shield_settings is not None:  # the simulator's shield, before its monitor
             v, w = shield_command(v, w, *self.pose, self.tracks, self.lidar, self.scan_angles, self.resample.range_max,
-                                  self.radius, self.v_max, self.w_max, self.mover_shield, self.shield_margin, self.dt)
+                                  self.shield_settings)
         if self.stop_distance is not None:  # the simulator's monitor on the scan the policy just read
             v = monitor_speed(v, w, self.lidar, self.scan_angles, self.radius, self.stop_distance, self.dt)
         return v, w
