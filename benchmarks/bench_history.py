@@ -57,7 +57,7 @@ def main() -> None:
                 seconds += time.perf_counter() - t0
                 agent_steps += int(metrics["train/agent_steps_in_batch"])
             del data
-        tr.collector.shutdown()
+        tr.close()
         tr.lock.release()
     print(json.dumps({
         "overrides": args.overrides,

@@ -38,7 +38,7 @@ def main() -> None:
         convs = [m for m in trainer.model.modules() if isinstance(m, LidarConv1d)]
         with trainer.streams:
             batch = next(iter(trainer.collector))
-            trainer.collector.shutdown()
+            trainer.close()
             start = copy.deepcopy((trainer.model.state_dict(), trainer.optim.state_dict(), trainer.frames))
             times: dict[tuple[str, bool], list[float]] = {}
             for i in range(-2, 2 * a.repeats):  # the first two (one per path) warm up, untimed

@@ -42,7 +42,7 @@ def test_the_learner_reads_the_team_as_collected(tmp_path):
                              "collector.frames_per_batch=64", "collector.total_frames=64"])
     tr = Trainer(cfg, prepare_run_dir(cfg)[0])
     data = next(iter(tr.collector))
-    tr.collector.shutdown()
+    tr.close()
     acting = data["agents", "active"].squeeze(-1)
     flat = data["agents"][acting]
     assert (flat["team"] != 0).any()

@@ -128,7 +128,7 @@ def test_training_on_single_frames_equals_training_on_the_materialised_history(t
     start = copy.deepcopy((tr.model.state_dict(), tr.optim.state_dict()))
     torch.manual_seed(11)
     singles = [b.clone() for b, _ in zip(tr.collector, range(2), strict=False)]  # two batches: the second needs the tail
-    tr.collector.shutdown()
+    tr.close()
     stacked_env = EnvFactory(cfg.env.scenario, tr.env_overrides, cfg.env.num_envs, "cpu", False)()
     assert stacked_env.base_env.spec.observation.history == 3
     materialised = Collector(stacked_env, tr.model, frames_per_batch=64, total_frames=-1, auto_register_policy_transforms=False)

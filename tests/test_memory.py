@@ -24,7 +24,7 @@ def collected(request, tmp_path_factory):
     cfg = load_train_config(["preset=smoke", f"runs_dir={tmp}", "exp_name=m", f"model.memory={request.param}", *SHORT])
     tr = Trainer(cfg, prepare_run_dir(cfg)[0])
     batches = [b.clone() for b, _ in zip(tr.collector, range(3), strict=False)]
-    tr.collector.shutdown()
+    tr.close()
     yield tr, batches
     tr.lock.release()
 

@@ -361,7 +361,7 @@ def test_ppo_critic_reuses_the_actor_trunk_and_still_trains_it(tmp_path):
     run_dir, _ = prepare_run_dir(cfg)
     tr = Trainer(cfg, run_dir)
     data = next(iter(tr.collector))
-    tr.collector.shutdown()
+    tr.close()
     with torch.no_grad():
         for root in (data, data["next"]):
             tr.values(root)
@@ -420,7 +420,7 @@ def test_rollout_values_equal_the_critic_on_every_step_and_next_observation(tmp_
     run_dir, _ = prepare_run_dir(cfg)
     tr = Trainer(cfg, run_dir)
     data = next(iter(tr.collector))
-    tr.collector.shutdown()
+    tr.close()
     assert data["next", "done"][:, :-1].any()  # resets inside the batch
     want = data.clone()
     with torch.no_grad():
@@ -452,7 +452,7 @@ def test_microbatches_take_the_same_gradient_step_as_the_whole_minibatch(tmp_pat
     cfg = load_train_config(smoke(tmp_path, "exp_name=whole", *common))
     tr = Trainer(cfg, prepare_run_dir(cfg)[0])
     data = next(iter(tr.collector))
-    tr.collector.shutdown()
+    tr.close()
     start = copy.deepcopy((tr.model.state_dict(), tr.optim.state_dict()))
     results = []
     for micro in (0, 48):  # 48 does not divide the 128-step minibatch: unequal parts
