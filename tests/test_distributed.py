@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -15,6 +16,7 @@ ray = pytest.importorskip("ray")
 from mrta.train.checkpoint import load  # noqa: E402
 from mrta.train.cli import main  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ["preset=smoke", "collector.backend=ray", "ray.num_collectors=2", "logger.progress_bar=false",
          "logger.backend=csv"]
 
@@ -29,7 +31,7 @@ def local_ray():
 
 def test_bad_ray_address_exits_2_and_creates_no_run_directory(tmp_path):
     for address, says in [("not an address", "must be null, auto, host:port"), ("127.0.0.1:1", "nothing answers")]:
-        out = subprocess.run([sys.executable, "scripts/train.py", *SMOKE, f"runs_dir={tmp_path}", "exp_name=x",
+        out = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), *SMOKE, f"runs_dir={tmp_path}", "exp_name=x",
                               f"ray.address={address}"], capture_output=True, text=True, timeout=120)
         assert out.returncode == 2, out.stderr
         assert out.stderr.strip().splitlines()[-1].startswith("mrta-train: error: ray.address:")

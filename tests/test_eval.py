@@ -349,7 +349,7 @@ def test_shipped_checkpoint_runs_on_the_full_task(tmp_path):
             f"out={out}", "progress_bar=false"]
     assert eval_main(args) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["episodes"] == 2 and 0.0 <= report["goal_rate"] <= 1.0
+    assert report["episodes"] == 2 and report["goal_rate"] >= 0.75
     # by default under the checkpoint's env.deploy: the four layers, the shield on scan tracks
     assert report["layers"] == {"stall_recovery": 1.5, "held_goal_margin": 0.01, "mover_shield": 1.0,
                                 "mover_shield_tracks": "scan", "stop_distance": 0.005}

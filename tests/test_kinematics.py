@@ -78,7 +78,7 @@ def test_wrong_action_shape_is_rejected():
     td = env.reset()
     td["agents", "action", "linear"] = torch.zeros(1, 4, 2, dtype=torch.int64)
     td["agents", "action", "angular"] = torch.zeros(1, 4, dtype=torch.int64)
-    with pytest.raises((ValueError, RuntimeError)):
+    with pytest.raises(ValueError, match=r"must have shape \[1, 4\], got \[1, 4, 2\]"):
         env.step(td)
 
 

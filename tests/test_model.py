@@ -21,7 +21,7 @@ def test_paper_preset_parameter_count():
     shapes = ObservationShapes.from_spec(make_env("paper", num_envs=1).observation_spec)
     n = count_parameters(make_actor_critic(shapes, preset="paper"))
     print(f"paper preset: {n:,} parameters (paper: 1,179,347)")
-    assert abs(n - 1_179_347) / 1_179_347 < 0.01
+    assert n == 1_179_569  # the paper counts 1,179,347 (mrta/models/policy.py, the paper preset)
 
 
 def test_outputs_and_shapes(setup):

@@ -54,7 +54,9 @@ def test_a_robot_that_parks_on_its_goal_leaves_the_agents():
             break
     assert term["robot_0"] and info["robot_0"]["reached_goal"] and not term["robot_1"]
     assert env.agents == ["robot_1"] and rew["robot_0"] > 50  # the goal reward
-    env.step({"robot_1": stop, "robot_0": ahead})  # a dead agent's action is ignored
+    parked = w.robot_pos[0, 0].clone()
+    obs, rew, *_ = env.step({"robot_1": stop, "robot_0": ahead})  # a dead agent's action is ignored
+    assert torch.equal(w.robot_pos[0, 0], parked) and set(obs) == set(rew) == {"robot_1"}
 
 
 def test_torchrl_pettingzoo_wrapper_passes_check_env_specs():

@@ -104,7 +104,7 @@ def first_collision(env, linear, angular, steps=60):
     ],
     ids=["wall", "wall_at_angle", "circle", "box", "moving_obstacle"],
 )
-def test_contacts_are_reported_on_the_same_step(situation):
+def test_contacts_are_reported_on_the_same_step_or_within_one(situation):
     linear = MID if "moving" in situation else MAX  # the moving obstacle comes to a robot standing still
     steps = {}
     for b, env in pair().items():
@@ -116,7 +116,7 @@ def test_contacts_are_reported_on_the_same_step(situation):
     assert abs(steps["torch"] - steps["pymunk"]) <= 1, steps
 
 
-def test_two_robots_driven_into_each_other_collide_on_the_same_step():
+def test_two_robots_driven_into_each_other_collide_on_the_same_step_or_within_one():
     steps = {}
     for b, env in pair(robots={"count": 2}, goals={"count": 2}).items():
         place(env, robots=[(1.5, 2.5, 0.1), (3.5, 2.6, math.pi)], goals=[(0.5, 0.5), (4.5, 4.5)])

@@ -105,7 +105,7 @@ def bad_checkpoints(tmp_path: Path) -> dict[str, tuple[Path, str]]:
     (tmp_path / "folder.pt").mkdir()
     return {
         "truncated": (tmp_path / "truncated.pt", "unreadable, truncated or not a torch checkpoint"),
-        "random": (tmp_path / "random.pt", "checkpoint"),
+        "random": (tmp_path / "random.pt", "not a torch checkpoint (the weights-only unpickler"),
         "code": (tmp_path / "code2.pt", "refused: it holds Python objects"),
         "code_protocol4": (tmp_path / "code4.pt", "not a torch checkpoint"),
         "foreign": (tmp_path / "foreign.pt", "not an mrta training checkpoint (no 'model' entry)"),
@@ -129,10 +129,8 @@ def test_bad_checkpoints_are_refused_with_one_line_and_nothing_runs(tmp_path, ca
         err = one_line_error(capsys, code)
         assert match in err or (name == "missing" and "no such" in err), (name, err)
         assert not (out / "report.json").exists() and not Path(f"{out}.onnx").exists()
-        if command == "resume" and name != "other_size":
-            assert not out.exists(), name
-        if command == "resume" and name == "other_size":
-            RunLock(out / "r").release()  # the failed trainer gave its lock back
+        if command == "resume":  # refused before the run directory exists, or removed with the failed trainer
+            assert not (out / "r").exists(), name
     assert not (tmp_path / "pwned").exists()  # the pickle's code never ran
 
 

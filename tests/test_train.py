@@ -5,7 +5,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -15,7 +14,7 @@ from conftest import train_then_sigterm
 from mrta.config import ConfigError, nest, to_dict
 from mrta.host import cpu_times
 from mrta.models.policy import encoder_of
-from mrta.train.checkpoint import CheckpointManager, atomic_save, load
+from mrta.train.checkpoint import CheckpointManager, load
 from mrta.train.cli import main
 from mrta.train.config import TRAIN_DIR, TrainConfig, load_train_config
 
@@ -179,8 +178,9 @@ def test_resume_under_another_loss_is_one_line_and_leaves_no_directory(tmp_path,
     err = capsys.readouterr().err
     assert "does not fit this configuration" in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "other").exists()  # the directory resume=PATH made is gone again
+    before = ckpt.read_bytes()
     assert main(smoke(tmp_path, "exp_name=src", "resume=auto", "ppo.loss=KLPENPPOLoss")) == 2
-    assert (tmp_path / "src" / "checkpoints" / "last.pt").exists()  # an existing run stays as it was
+    assert ckpt.read_bytes() == before  # an existing run stays as it was
 
 
 def test_existing_run_directory_is_never_overwritten(tmp_path, capsys):
@@ -280,20 +280,24 @@ def test_nan_guard_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path)
 
 
 def test_atomic_save_survives_sigkill_mid_write(tmp_path):
+    """A process killed while it writes a checkpoint leaves the previous one whole: the child saves
+    once, then is killed inside its second save (held in its fsync, the new file written but not
+    yet renamed)."""
     target = tmp_path / "ckpt.pt"
-    atomic_save({"x": torch.zeros(3)}, target)
     code = (
-        f"import torch, sys; sys.path.insert(0, {str(ROOT)!r})\n"
+        f"import os, sys, time, torch; sys.path.insert(0, {str(ROOT)!r})\n"
         "from mrta.train.checkpoint import atomic_save\n"
-        "big = {'x': torch.ones(60_000_000)}\n"
-        f"while True: atomic_save(big, {str(target)!r})\n"
+        f"atomic_save({{'x': torch.ones(1_000_000)}}, {str(target)!r})\n"
+        "def held(fd): print('in fsync', flush=True); time.sleep(600)\n"
+        "os.fsync = held\n"
+        f"atomic_save({{'x': torch.zeros(3)}}, {str(target)!r})\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", code])
-    time.sleep(4.0)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "in fsync"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    state = load(target, required=())  # either the old or a complete new file
-    assert state["x"].numel() in (3, 60_000_000)
+    assert load(target, required=())["x"].numel() == 1_000_000  # the first save, whole
+    assert len(list(tmp_path.glob(".ckpt.pt.*.tmp"))) == 1  # the second one was cut off
 
 
 def test_checkpoint_manager_keeps_the_last_k(tmp_path):
