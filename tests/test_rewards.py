@@ -97,13 +97,34 @@ def test_mover_gap_is_measured_surface_to_surface():
 
 
 def test_parts_sum_to_reward_and_weights_apply():
-    env = make_env("full", num_envs=4, reward={"terms": {"distance": {"weight": 2.0}, "obstacle": {"weight": 0.5}}})
-    env.set_seed(1)
-    td = env.rollout(30, break_when_any_done=False)
-    parts = td["next", "agents", "reward_terms"]
-    total = sum(parts[k] for k in parts.keys())
-    assert torch.allclose(total, td["next", "agents", "reward"], atol=1e-5)
-    assert set(parts.keys()) == {"distance", "obstacle", "goal", "occupied_goal", "collision"}
+    """Each part is its term times its weight: the same episodes and actions under the default
+    weights read half the distance part and twice the obstacle part; the parts sum to the reward."""
+    from mrta.envs.actions import ACTION_BINS
+
+    weighted = make_env("full", num_envs=4, reward={"terms": {"distance": {"weight": 2.0}, "obstacle": {"weight": 0.5}}})
+    plain = make_env("full", num_envs=4)
+    envs = (weighted, plain)
+    for env in envs:
+        env.set_seed(1)
+    tds = [env.reset() for env in envs]
+    g = torch.Generator().manual_seed(0)
+    R = weighted.spec.robots.slots
+    obstacle = 0.0
+    for _ in range(30):
+        lin, ang = (torch.randint(0, ACTION_BINS, (4, R), generator=g) for _ in range(2))
+        parts = []
+        for i, env in enumerate(envs):
+            tds[i]["agents", "action", "linear"], tds[i]["agents", "action", "angular"] = lin, ang
+            out, tds[i] = env.step_and_maybe_reset(tds[i])
+            parts.append(out["next", "agents", "reward_terms"])
+            total = sum(parts[-1][k] for k in parts[-1].keys())
+            assert torch.allclose(total, out["next", "agents", "reward"], atol=1e-5)
+        mine, ref = parts
+        assert set(mine.keys()) == {"distance", "obstacle", "goal", "occupied_goal", "collision"}
+        for k, weight in (("distance", 2.0), ("obstacle", 0.5), ("goal", 1.0), ("collision", 1.0)):
+            assert torch.allclose(mine[k], weight * ref[k], atol=1e-6), k
+        obstacle += float(ref["obstacle"].abs().sum())
+    assert obstacle > 0  # some robot came near an obstacle: the weight was tested on non-zero terms
 
 
 def _claim_on_a_line(**reward):

@@ -12,6 +12,7 @@ import torch
 from conftest import train_then_sigterm
 
 from mrta.config import ConfigError, nest, to_dict
+from mrta.curriculum import EpisodeOutcomes
 from mrta.host import cpu_times
 from mrta.models.policy import encoder_of
 from mrta.train.checkpoint import CheckpointManager, load
@@ -46,7 +47,7 @@ def test_smoke_preset_runs_from_the_command_line(tmp_path):
     assert state["counters"]["frames"] == 512 and state["counters"]["iterations"] == 2
 
 
-def test_periodic_validation_logs_eval_metrics_and_chooses_best(tmp_path):
+def test_periodic_validation_logs_eval_metrics_and_chooses_best(tmp_path, monkeypatch):
     args = smoke(tmp_path, "exp_name=val", "eval.every_frames=256", "eval.episodes=4", "eval.num_envs=2")
     assert main(args) == 0
     run = tmp_path / "val"
@@ -57,6 +58,14 @@ def test_periodic_validation_logs_eval_metrics_and_chooses_best(tmp_path):
     assert (run / "checkpoints" / "best.pt").is_file()
     best = load(run / "checkpoints" / "best.pt")["counters"]
     assert best["best_success"] >= 0.0 and best["next_validation"] == 512
+    # best.pt is the checkpoint of the best validation, not of the last one
+    from mrta.train.trainer import Trainer
+
+    rates = iter([0.5, 0.25])
+    monkeypatch.setattr(Trainer, "validate", lambda self: {"eval/success_rate": next(rates)})
+    assert main(smoke(tmp_path, "exp_name=val2", "eval.every_frames=256")) == 0
+    best = load(tmp_path / "val2" / "checkpoints" / "best.pt")["counters"]
+    assert best["best_success"] == 0.5 and best["frames"] == 256
 
 
 @pytest.mark.parametrize("loss", ["ClipPPOLoss", "KLPENPPOLoss", "PPOLoss", "A2CLoss"])
@@ -112,8 +121,14 @@ def test_the_success_window_best_pt_is_judged_on_is_logged(tmp_path, monkeypatch
     cfg = load_train_config(smoke(tmp_path, "exp_name=window"))
     run_dir, _ = prepare_run_dir(cfg)
     seen = []
-    Trainer(cfg, run_dir, callbacks=[lambda tr, data, m: seen.append(m)]).run()
-    assert all(0.0 <= m["train/success_rate_window"] <= 1.0 for m in seen)
+
+    def last_episode(tr, data, m):  # with a window of one episode: the batch's last episode's success
+        ended = EpisodeOutcomes.from_batch(data).success
+        if len(ended):
+            seen.append((m["train/success_rate_window"], float(ended[-1])))
+
+    Trainer(cfg, run_dir, callbacks=[last_episode]).run()
+    assert seen and all(window == last for window, last in seen)
     assert (run_dir / "logs" / "scalars" / "train" / "success_rate_window.csv").is_file()
 
 
