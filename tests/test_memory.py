@@ -130,11 +130,17 @@ def test_the_exported_recurrent_actor_drives_as_the_policy_in_the_simulator(tmp_
     ckpt = tmp_path / "gru" / "checkpoints" / "last.pt"
     out = tmp_path / f"actor.{fmt}"
     assert export_main([f"checkpoint={ckpt}", f"format={fmt}", f"out={out}"]) == 0
-    if fmt == "torchscript":
-        actor = torch.jit.load(str(out))
-        assert len(actor(*[torch.zeros(1, *s) for s in [(1, 4, 4), (1, 3, 4, 4), (1, 2, 90), (1,)]],
-                         torch.ones(1, 4, dtype=torch.bool), torch.ones(1, 3, dtype=torch.bool), torch.zeros(1, 4),
-                         torch.zeros(1, 1, 1, 256))) == 3
+    if fmt == "torchscript":  # the same bins and next state as the module it came from, from a non-zero state
+        from mrta.eval.export import example_inputs, robot_actor
+        from mrta.train.evaluate import load_model
+
+        module = robot_actor(load_model(ckpt)[0])
+        x = (*example_inputs(module.encoder.shapes, (1,)), torch.randn(1, 1, 1, 256))
+        with torch.no_grad():
+            want = module(*x)
+        got = torch.jit.load(str(out))(*x)
+        assert len(got) == 3 and [t.tolist() for t in got[:2]] == [t.tolist() for t in want[:2]]  # the bins
+        assert torch.allclose(got[2], want[2], atol=1e-5) and not torch.equal(got[2], x[-1])  # the next state
         return
     policy, cfg, _ = load_policy(ckpt)
     env = MultiRobotEnv(load_scenario(cfg.env.scenario, **cfg.env.overrides), num_envs=1)
