@@ -5,6 +5,8 @@ user runs it."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 
@@ -61,18 +63,22 @@ def test_bootstrap_values_continue_from_the_state_after_the_step(collected):
     torch.testing.assert_close(last[carried], acted[carried], rtol=1e-5, atol=1e-5)
 
 
-def test_a_recurrent_policy_trains_through_the_curriculum_evaluates_and_resumes(tmp_path):
+def test_a_recurrent_policy_trains_under_a_curriculum_evaluates_and_resumes(tmp_path):
     args = ["preset=smoke", f"runs_dir={tmp_path}", "exp_name=gru", "model.memory=gru", "curriculum=default"]
     assert main(args) == 0
     ckpt = tmp_path / "gru" / "checkpoints" / "last.pt"
     state = load(ckpt)
     assert any(k.startswith("module.0.module.1.rnn") for k in state["model"])
+    assert state["curriculum"] is not None
     assert main([*args, "resume=auto", "collector.total_frames=768"]) == 0
+    resumed = load(ckpt)
+    assert resumed["counters"]["frames"] == 768 and resumed["curriculum"]["stage"] == state["curriculum"]["stage"]
     from mrta.eval.cli import main as eval_main
 
     out = tmp_path / "eval"
     assert eval_main([f"checkpoint={ckpt}", "policy=checkpoint", "episodes=4", "num_envs=2", "seed=1001", f"out={out}",
                       "curriculum=default", "stage=one_robot_empty"]) == 0
+    assert json.loads((out / "report.json").read_text())["episodes"] == 4
 
 
 @pytest.mark.parametrize("bad, message", [
