@@ -247,25 +247,38 @@ def test_a_full_disk_while_writing_the_report_leaves_no_report(tmp_path, capsys,
 
 
 # -- an interrupted evaluation ---------------------------------------------------------------------
-def interrupt(script: str, args: list[str], sig: signal.Signals, after_s: float) -> tuple[int, str]:
-    """Start ``scripts/<script>.py args`` as a terminal would, send ``sig`` after ``after_s`` s;
-    returns the exit code and stderr."""
+def interrupt(script: str, args: list[str], sig: signal.Signals, after: float | str) -> tuple[int, str]:
+    """Start ``scripts/<script>.py args`` as a terminal would, send ``sig`` after ``after`` s (a
+    number) or once ``after`` (a string) has appeared on its stderr; returns the exit code and
+    stderr."""
+    import threading
+
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / f"{script}.py"), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             # a background shell starts its jobs with SIGINT ignored; a terminal's Ctrl-C does not
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(after_s)
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(iter(lambda: proc.stderr.read(1), "")), daemon=True)
+    reader.start()
+    if isinstance(after, str):
+        deadline = time.monotonic() + 120
+        while after not in "".join(err) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert after in "".join(err), "".join(err)
+    else:
+        time.sleep(after)
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
-    return proc.returncode, err
+    proc.wait(timeout=120)
+    reader.join(timeout=10)
+    return proc.returncode, "".join(err)
 
 
-# 0.5 s: still importing torch; 8 s: running episodes on an idle machine
-@pytest.mark.parametrize(("sig", "after_s"), [(signal.SIGINT, 8), (signal.SIGTERM, 8), (signal.SIGTERM, 0.5)])
-def test_an_interrupted_evaluation_writes_no_report(tmp_path, sig, after_s):
+# 0.5 s: still importing torch; "/400": the progress bar is up, episodes are running
+@pytest.mark.parametrize(("sig", "after"), [(signal.SIGINT, "/400"), (signal.SIGTERM, "/400"), (signal.SIGTERM, 0.5)])
+def test_an_interrupted_evaluation_writes_no_report(tmp_path, sig, after):
     out = tmp_path / "ev"
     code, err = interrupt("eval", ["policy=greedy", "episodes=400", "num_envs=4", "compile=false", f"out={out}",
-                                   "progress_bar=false"], sig, after_s)
+                                   "progress_bar=true"], sig, after)
     assert code == 130, err
     assert err.strip().splitlines()[-1] == "eval: interrupted: no report.json written" and "Traceback" not in err
     assert not (out / "report.json").exists() and not list(out.glob("*.tmp"))

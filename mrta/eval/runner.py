@@ -116,10 +116,11 @@ def run_episodes(
         frames.append(env.render(0, size=frame_size))
         frame_ep.append(0)
     inference, actions = 0.0, 0
-    bar = tqdm(total=episodes, unit="episodes", dynamic_ncols=True) if progress else None
     mode = ExplorationType.RANDOM if sample else ExplorationType.DETERMINISTIC
     t_start = time.perf_counter()
-    with torch.no_grad(), set_exploration_type(mode):
+    # the bar is closed however the loop ends, so an interrupt's message is the last line
+    bar = tqdm(total=episodes, unit="episodes", dynamic_ncols=True, disable=not progress)
+    with bar, torch.no_grad(), set_exploration_type(mode):
         while bool((counts < per_arena).any()):
             acting = td["agents", "active"].squeeze(-1).cpu().numpy()
             t0 = time.perf_counter()
@@ -190,8 +191,7 @@ def run_episodes(
                     mover_positions=np.stack(b["movers"]),
                 ))
                 counts[i] += 1
-                if bar is not None:
-                    bar.update(1)
+                bar.update(1)
             td = step_mdp(out)
             restart = np.nonzero(done & (counts < per_arena))[0]  # an arena with all its episodes stays as it ended
             if len(restart):
@@ -204,8 +204,6 @@ def run_episodes(
                     frames.append(env.render(0, size=frame_size))
                     frame_ep.append(int(counts[0]))
     wall = time.perf_counter() - t_start
-    if bar is not None:
-        bar.close()
     logs.sort(key=lambda ep: ep.index)
     return RunResult(logs, wall, inference, actions, frames, frame_ep)
 
