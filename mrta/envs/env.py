@@ -115,6 +115,7 @@ class MultiRobotEnv(EnvBase):
 
     @property
     def stage_spec(self) -> ScenarioSpec:
+        """The scenario of the stage the next reset will use (``stage``'s)."""
         return self.stages.pending
 
     def seed_spawner(self, seed: int) -> None:
