@@ -66,7 +66,7 @@ def run(cfg: ParityConfig) -> dict:
     beams = off = clean_steps = 0
     for k in range(cfg.steps):
         action = envs["torch"].full_action_spec.zero()
-        # forward bins (above the middle, standing one of symmetric bins) and any turn
+        # forward bins (above the middle one, which stands still under symmetric bins) and any turn
         action["agents", "action", "linear"] = torch.randint(ACTION_BINS // 2 + 1, ACTION_BINS, (B, R), generator=g)
         action["agents", "action", "angular"] = torch.randint(0, ACTION_BINS, (B, R), generator=g)
         outs = {b: env.step(action.clone())["next"] for b, env in envs.items()}

@@ -74,8 +74,9 @@ def episode_stats(data: TensorDictBase, outcomes: EpisodeOutcomes) -> dict[str, 
     out: dict[str, float] = {}
     if n := len(outcomes):
         out["episodes"] = n
-        for name in ("success_rate", "collision_rate", "timeout_rate", "mean_reward"):
-            out["episode_reward" if name == "mean_reward" else name] = float(outcomes.measure(name).mean())
+        for name in ("success_rate", "collision_rate", "timeout_rate"):
+            out[name] = float(outcomes.measure(name).mean())
+        out["episode_reward"] = float(outcomes.measure("mean_reward").mean())
         for name, hit in outcomes.collision_by_cause().items():
             out[f"collision_rate/{name}"] = float(hit.mean())
         for r, value in outcomes.robot_mean_reward().items():
