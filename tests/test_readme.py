@@ -75,3 +75,23 @@ def test_readme_layout_table_matches_the_tree():
         unnamed = [f for f in files if f.startswith(folder) and "/" not in f[len(folder):]
                    and Path(f).name not in names and Path(f).stem not in names]
         assert not unnamed, f"the README layout row {folder} does not name {unnamed}"
+
+
+def test_a_rollout_into_the_previous_ones_memory_reads_as_a_new_one():
+    """The README's loop of rollouts with ``out=``: the same values as a rollout into new memory."""
+    import torch
+
+    from mrta.envs import make_env
+
+    env = make_env("full", num_envs=16, sim={"compile": False})
+
+    def rollout(out=None):
+        env.set_seed(3)
+        torch.manual_seed(3)  # the random actions
+        return env.rollout(100, break_when_any_done=False, out=out)
+
+    fresh = rollout()
+    kept = rollout().zero_()
+    again = rollout(out=kept)
+    assert again is kept and (again == fresh).all()
+    assert fresh["next", "done"].any()  # episodes ended and restarted inside it
