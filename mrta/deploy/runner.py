@@ -119,7 +119,8 @@ def assigned_goals(dist: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> n
     """``[R, G]`` one-hot of the goal each of the ``robots`` (``[R]`` mask) gets in a
     minimum-total-``dist`` matching to distinct ``goals`` (``[G]`` mask); a robot left without one
     has a zero row. The matching of ``mrta.envs.matching.assign_goals`` (the ``goal_assigned``
-    observation), solved by ``scipy.optimize.linear_sum_assignment``."""
+    observation), solved by ``scipy.optimize.linear_sum_assignment``: the same minimum, though
+    of exactly equal-cost matchings (which measured poses do not give) it may pick another."""
     from scipy.optimize import linear_sum_assignment
 
     out = np.zeros(dist.shape, np.float32)
