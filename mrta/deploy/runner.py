@@ -356,11 +356,10 @@ class PolicyRunner:
         if mover_shield is not None and not (math.isfinite(mover_shield) and mover_shield > 0):
             raise ValueError(f"mover_shield must be a horizon > 0 (s) and finite, got {mover_shield}")
         shield = r.get("mover_shield") if mover_shield is None else mover_shield
-        self.mover_shield = None if shield is None else float(shield)
-        """The mover shield's horizon (``robots.mover_shield``; None: off)."""
-        self.shield_settings = None if self.mover_shield is None else ShieldSettings(
-            self.mover_shield, float(r.get("mover_shield_margin", 0.05)), float(r["radius"]), self.v_max, self.w_max, self.dt)
-        """Everything the shield reads besides the step's inputs (None: off)."""
+        self.shield_settings = None if shield is None else ShieldSettings(
+            float(shield), float(r.get("mover_shield_margin", 0.05)), float(r["radius"]), self.v_max, self.w_max, self.dt)
+        """The mover shield's horizon (``robots.mover_shield``) and everything else it reads besides
+        the step's inputs; None: off."""
         source = r.get("mover_shield_tracks", "simulator") if mover_shield_tracks is None else mover_shield_tracks
         if source not in ("simulator", "scan"):
             raise ValueError(f"mover_shield_tracks must be simulator or scan, got {source!r}")
@@ -378,7 +377,7 @@ class PolicyRunner:
         """The held-goal keep-out's margin (``robots.held_goal_margin``; None: off)."""
         self.scan_angles = self.resample.angles.reshape(self.L, -1).mean(1)
         """Bearings of the pooled readings the monitor reads."""
-        if self.mover_shield is not None and source == "scan":
+        if self.shield_settings is not None and source == "scan":
             self.own_tracks = ScanTracks(float(self.spec["moving_obstacles"]["radius"]), self.scan_angles,
                                          float(lid["range_max"]), self.dt)
         self.bins = int(self.session.get_modelmeta().custom_metadata_map.get("mrta.action_bins", 17))
@@ -417,7 +416,7 @@ class PolicyRunner:
     @property
     def reads_tracks(self) -> bool:
         """Whether ``act`` needs ``movers=``: the policy reads tracks, or the mover shield does."""
-        return self.tracked > 0 or (self.mover_shield is not None and self.own_tracks is None)
+        return self.tracked > 0 or (self.shield_settings is not None and self.own_tracks is None)
 
     def _movers(self, pos: np.ndarray, yaw: np.ndarray, movers: np.ndarray | None,
                 age: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

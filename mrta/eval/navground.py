@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from mrta.config import require_extra
 from mrta.envs.actions import ACTION_BINS, TWIST_KEY, bin_speeds
 from mrta.envs.env import MultiRobotEnv
 from mrta.eval.baselines import assign_goals
@@ -57,20 +58,6 @@ def nearest_bins(twist: np.ndarray, lin_speeds: np.ndarray, ang_speeds: np.ndarr
     lin = np.abs(twist[..., :1] - lin_speeds).argmin(-1)
     ang = np.abs(twist[..., 1:] - ang_speeds).argmin(-1)
     return lin, ang
-
-
-class MissingExtraError(ImportError):
-    """navground is not installed."""
-
-
-def _navground():
-    try:
-        import navground.core as core
-    except ImportError as e:
-        raise MissingExtraError(
-            "policy=orca|hl|hrvo needs navground: pip install 'mrta[baselines]' (or pip install navground)"
-        ) from e
-    return core
 
 
 @dataclass(frozen=True)
@@ -176,7 +163,9 @@ class NavgroundPolicy:
             raise ValueError(f"unknown navground baseline {name!r}: {sorted(BEHAVIORS)}")
         if info not in ("privileged", "lidar"):
             raise ValueError(f"info={info!r}: privileged or lidar")
-        core = _navground()
+        require_extra("navground", "policy=orca|hl|hrvo", "baselines")
+        import navground.core as core
+
         self.core, self.env, self.name, self.quantize, self.info = core, env, name, quantize, info
         self.params = params or NavgroundParams()
         spec = env.spec
