@@ -394,6 +394,11 @@ class PolicyRunner:
         self.assignment = ASSIGNMENT_INPUT in shapes
         """Whether the policy reads the team matching's goal (``observation.assignment``)."""
 
+    @property
+    def mover_shield(self) -> float | None:
+        """The mover shield's horizon (s; ``robots.mover_shield``), None: off."""
+        return None if self.shield_settings is None else self.shield_settings.horizon
+
     # -- inputs -------------------------------------------------------------------------------
     def _team(self, poses: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, ...]:
         """Poses ``[R, 3]``, goals ``[G, 2]`` padded to the slots, and which slots are used."""
