@@ -98,6 +98,39 @@ def test_compiled_lidar_matches_eager():
     assert torch.allclose(compiled, eager, atol=1e-4)
 
 
+def test_opposite_beams_read_what_a_cast_of_every_beam_reads():
+    """``Beams.full_circle`` makes beam ``k + N/2`` the exact opposite of beam ``k``, and the
+    kernel reads the second half of a scan off the first half's numbers: to the bit what casting
+    every beam on its own reads, for robots outside and inside discs and boxes, facing any wall."""
+    from mrta.envs.lidar import Beams, Boxes, Circles, cast_rays
+
+    g = torch.Generator().manual_seed(0)
+
+    def rand(*shape):
+        return torch.rand(*shape, generator=g)
+
+    B, R, K, S = 64, 3, 5, 4
+    origin, yaw = 0.2 + 4.6 * rand(B, R, 2), (2 * rand(B, R) - 1) * math.pi
+    circles = Circles(5 * rand(B, K, 2), 0.1 + 0.6 * rand(B, K), rand(B, R, K) > 0.2)
+    boxes = Boxes(5 * rand(B, S, 2), 0.1 + 0.5 * rand(B, S, 2), math.pi * rand(B, S), rand(B, S) > 0.2)
+    circles.center[:8, 0], circles.visible[:8, 0, 0] = origin[:8, 0], True  # robot 0 inside disc 0
+    boxes.center[8:16, 0], boxes.visible[8:16, 0] = origin[8:16, 1], True  # robot 1 inside box 0
+    active = rand(B, R) > 0.1
+    active[:16, :2] = True
+    size = torch.full((B,), 5.0)
+    for n in (360, 36, 7):
+        beams = Beams.full_circle(n, 0.12, 3.5)
+        assert beams.antipodal == (n % 2 == 0)
+        if beams.antipodal:
+            assert torch.equal(beams.cos[n // 2:], -beams.cos[: n // 2]) and torch.equal(beams.sin[n // 2:], -beams.sin[: n // 2])
+        paired = cast_rays(origin, yaw, circles, boxes, active, size, beams)
+        every = cast_rays(origin, yaw, circles, boxes, active, size, beams._replace(antipodal=False))
+        assert paired.shape == (B, R, n) and torch.equal(paired, every), n
+        assert (paired[:8, 0] == 0.12).all() and (paired[8:16, 1] == 0.12).all()  # inside reads range_min
+        hits = (paired[active] < 3.5) & (paired[active] > 0.12)
+        assert hits.float().mean() > 0.3  # shapes and walls in view, not only clipped readings
+
+
 def test_sim_compile_auto_compiles_large_batches_and_falls_back_to_eager(monkeypatch):
     """``sim.compile: auto`` (the scenario default): compiled from AUTO_COMPILE_MIN_ENVS arenas,
     eager below; a compiler that fails gives one warning and the same numbers eagerly."""
@@ -135,7 +168,7 @@ def test_unused_slots_cost_nothing_and_change_nothing():
     """The backend casts rays only up to the last used robot and shape slots; the readings equal
     the ray cast over every slot (the unused ones invisible), and unused robots read 0."""
     from mrta.envs import make_env
-    from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, cast_rays
+    from mrta.envs.lidar import Beams, Boxes, Circles, cast_rays
 
     env = make_env("full", num_envs=6, sim={"compile": False}, robots={"count": 2},
                    static_obstacles={"circles": 3, "boxes": 2}, moving_obstacles={"count": 1})
@@ -146,8 +179,7 @@ def test_unused_slots_cost_nothing_and_change_nothing():
     visible[:, :, -R:] &= ~torch.eye(R, dtype=torch.bool)
     circles = Circles(torch.cat((w.circ_pos, w.mov_pos, w.robot_pos), 1),
                       torch.cat((w.circ_r, w.mov_r, torch.full_like(w.robot_pos[..., 0], w.spec.robots.radius)), 1), visible)
-    ang = beam_angles(w.spec.lidar.beams)
-    beams = Beams(ang.cos(), ang.sin(), w.spec.lidar.range_min, w.spec.lidar.range_max)
+    beams = Beams.full_circle(w.spec.lidar.beams, w.spec.lidar.range_min, w.spec.lidar.range_max)
     every_slot = cast_rays(w.robot_pos, w.robot_yaw, circles, Boxes(w.box_pos, w.box_half, w.box_yaw, w.box_active),
                            w.robot_active, w.arena_size, beams)
     assert torch.equal(w.lidar(), every_slot)

@@ -62,6 +62,19 @@ class Beams(NamedTuple):
     """``[N]``."""
     range_min: float
     range_max: float
+    antipodal: bool = False
+    """Beam ``k + N / 2`` is exactly the negation of beam ``k`` (``N`` even): the kernel then
+    evaluates half the beams (``Beams.full_circle`` builds such beams)."""
+
+    @classmethod
+    def full_circle(cls, num_beams: int, range_min: float, range_max: float, *, device: torch.device | str = "cpu") -> Beams:
+        """``num_beams`` beams at ``beam_angles``. For an even count the second half is the exact
+        negation of the first, which equals its own angles' cos and sin up to float32 rounding."""
+        ang = beam_angles(num_beams, device=device)
+        if num_beams % 2:
+            return cls(torch.cos(ang), torch.sin(ang), range_min, range_max)
+        c, s = torch.cos(ang[: num_beams // 2]), torch.sin(ang[: num_beams // 2])
+        return cls(torch.cat((c, -c)), torch.cat((s, -s)), range_min, range_max, antipodal=True)
 
 
 def pair_terms(
@@ -97,24 +110,41 @@ def beam_kernel(
     arena_size: Tensor,
     beams: Beams,
 ) -> Tensor:
-    """Ranges ``[B, R, N]`` from the pair terms; see ``cast_rays`` for the meaning."""
+    """Ranges ``[B, R, N]`` from the pair terms; see ``cast_rays`` for the meaning.
+
+    Every direction ``d`` it evaluates gives the ranges along ``d`` and along ``-d`` from the same
+    numbers (a beam and its opposite lie on one line through the robot). With
+    ``beams.antipodal`` it evaluates only the first half of the beams and the second half
+    comes from the reversed readings; the reversed readings are the expressions the forward ones
+    would evaluate on the negated direction, rearranged only by exact float identities (negation
+    commutes with rounding), so both halves equal a forward evaluation of every beam.
+    """
     cy, sy, cx, cyr, q, ox, oy, rel_cos, rel_sin = terms
-    beam_cos, beam_sin, range_min, range_max = beams
+    beam_cos, beam_sin, range_min, range_max, antipodal = beams
+    if antipodal:
+        half = beam_cos.shape[0] // 2
+        beam_cos, beam_sin = beam_cos[:half], beam_sin[:half]
     px, py = origin[..., 0:1], origin[..., 1:2]
-    out = torch.full_like(px.expand(-1, -1, beam_cos.shape[0]), range_max)
+    fwd = torch.full_like(px.expand(-1, -1, beam_cos.shape[0]), range_max)  # along d
+    rev = torch.full_like(fwd, range_max) if antipodal else None  # along -d
     for k in range(cx.shape[2]):
-        b = cx[:, :, k : k + 1] * beam_cos + cyr[:, :, k : k + 1] * beam_sin  # centre on the beam
+        b = cx[:, :, k : k + 1] * beam_cos + cyr[:, :, k : k + 1] * beam_sin  # centre on the beam (-b on -d)
         qk = q[:, :, k : k + 1]
-        disc = b * b - qk
+        disc = b * b - qk  # the same on -d
         inside = qk < 0
-        hit = circle_visible[:, :, k : k + 1] & (((disc >= 0) & (b > 0)) | inside)
-        t = torch.where(inside, 0.0, b - disc.clamp_min(0).sqrt())
-        out = torch.where(hit, torch.minimum(out, t), out)
+        seen, crosses = circle_visible[:, :, k : k + 1], disc >= 0
+        root = disc.clamp_min(0).sqrt()
+        t = torch.where(inside, 0.0, b - root)
+        fwd = torch.where(seen & ((crosses & (b > 0)) | inside), torch.minimum(fwd, t), fwd)
+        if antipodal:
+            t = torch.where(inside, 0.0, -b - root)
+            rev = torch.where(seen & ((crosses & (b < 0)) | inside), torch.minimum(rev, t), rev)
     for s in range(ox.shape[2]):
         # Slab test in the box frame, written with one division per beam: the beam direction
         # (dx, dy) enters slab x at nx / |dx| and leaves it at fx / |dx| (same for y), and the
         # comparisons between those times are cross-multiplied, so no reciprocal is read twice
-        # and inductor keeps every intermediate in registers (benchmarks/RESULTS.md).
+        # and inductor keeps every intermediate in registers (benchmarks/RESULTS.md). On -d the
+        # robot's box coordinates flip sign, so slab x is entered at -fx / |dx| and left at -nx / |dx|.
         c, sn = rel_cos[:, :, s : s + 1], rel_sin[:, :, s : s + 1]
         dx = c * beam_cos - sn * beam_sin
         dy = sn * beam_cos + c * beam_sin
@@ -124,18 +154,30 @@ def beam_kernel(
         hx, hy = box_half[:, None, s, 0:1], box_half[:, None, s, 1:2]
         nx, fx = -hx - o_x, hx - o_x
         ny, fy = -hy - o_y, hy - o_y
-        x_later = nx * ady >= ny * adx  # the x slab is entered last
-        hit = box_visible[:, None, s : s + 1] & (fx * ady >= ny * adx) & (fy * adx >= nx * ady) & (fx >= 0) & (fy >= 0)
+        nx_y, ny_x, fx_y, fy_x = nx * ady, ny * adx, fx * ady, fy * adx  # the slab times, times |dx| |dy|
+        line = (fx_y >= ny_x) & (fy_x >= nx_y) & box_visible[:, None, s : s + 1]  # the line crosses the box
+        x_later = nx_y >= ny_x  # the x slab is entered last
         num = torch.where(x_later, nx, ny).clamp_min(0)
         den = torch.where(x_later, adx, ady).clamp_min(_EPS)
-        out = torch.where(hit, torch.minimum(out, num / den), out)
+        fwd = torch.where(line & (fx >= 0) & (fy >= 0), torch.minimum(fwd, num / den), fwd)
+        if antipodal:
+            x_later = fx_y <= fy_x
+            num = torch.where(x_later, -fx, -fy).clamp_min(0)
+            den = torch.where(x_later, adx, ady).clamp_min(_EPS)
+            rev = torch.where(line & (nx <= 0) & (ny <= 0), torch.minimum(rev, num / den), rev)
     wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame
     wy = sy * beam_cos + cy * beam_sin
     side = arena_size.view(-1, 1, 1)
-    t_wx = (torch.where(wx > 0, side - px, -px) / _safe(wx)).abs()
-    t_wy = (torch.where(wy > 0, side - py, -py) / _safe(wy)).abs()
-    out = torch.minimum(out, torch.minimum(t_wx, t_wy)).clamp(range_min, range_max)
-    return torch.where(robot_active.unsqueeze(-1), out, 0.0)
+    far_x, near_x = (side - px) / _safe(wx), -px / _safe(wx)  # to the walls x = L and x = 0 along +-d
+    far_y, near_y = (side - py) / _safe(wy), -py / _safe(wy)
+    active = robot_active.unsqueeze(-1)
+    walls = torch.minimum(torch.where(wx > 0, far_x, near_x).abs(), torch.where(wy > 0, far_y, near_y).abs())
+    fwd = torch.where(active, torch.minimum(fwd, walls).clamp(range_min, range_max), 0.0)
+    if not antipodal:
+        return fwd
+    walls = torch.minimum(torch.where(wx < 0, far_x, near_x).abs(), torch.where(wy < 0, far_y, near_y).abs())
+    rev = torch.where(active, torch.minimum(rev, walls).clamp(range_min, range_max), 0.0)
+    return torch.cat((fwd, rev), -1)
 
 
 class Circles(NamedTuple):

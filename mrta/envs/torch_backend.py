@@ -12,7 +12,7 @@ from torch import Tensor
 
 from mrta.envs import physics
 from mrta.envs.compiling import compile_mode, compiled
-from mrta.envs.lidar import Beams, Boxes, Circles, beam_angles, beam_kernel, cast_rays
+from mrta.envs.lidar import Beams, Boxes, Circles, beam_kernel, cast_rays
 
 FUSE_BEAMS = {"realize_reads_threshold": 100, "realize_opcount_threshold": 1000}
 """inductor options for the beam kernel: by default inductor writes a value read more than 4
@@ -26,8 +26,7 @@ class TorchBackend:
     def __init__(self, world) -> None:
         self.world = world
         spec, B, dev = world.spec, world.B, world.device
-        ang = beam_angles(spec.lidar.beams, device=dev)
-        self.beams = Beams(torch.cos(ang), torch.sin(ang), spec.lidar.range_min, spec.lidar.range_max)
+        self.beams = Beams.full_circle(spec.lidar.beams, spec.lidar.range_min, spec.lidar.range_max, device=dev)
         self._eye = torch.eye(world.R, dtype=torch.bool, device=dev)
         # full batch: one static shape; reset subsets: any size, one dynamic compilation
         mode = compile_mode(spec.sim.compile, B)
