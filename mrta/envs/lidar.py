@@ -112,12 +112,11 @@ def beam_kernel(
 ) -> Tensor:
     """Ranges ``[B, R, N]`` from the pair terms; see ``cast_rays`` for the meaning.
 
-    Every direction ``d`` it evaluates gives the ranges along ``d`` and along ``-d`` from the same
-    numbers (a beam and its opposite lie on one line through the robot). With
-    ``beams.antipodal`` it evaluates only the first half of the beams and the second half
-    comes from the reversed readings; the reversed readings are the expressions the forward ones
-    would evaluate on the negated direction, rearranged only by exact float identities (negation
-    commutes with rounding), so both halves equal a forward evaluation of every beam.
+    With ``beams.antipodal`` it evaluates only the first half of the beams: a beam and its
+    opposite lie on one line through the robot, so the numbers of beam ``k`` also give the range
+    along beam ``k + N / 2``. Those reversed readings are the expressions a forward evaluation of
+    the negated direction computes, rearranged only by exact float identities (negation commutes
+    with rounding), so the scan equals a forward evaluation of every beam.
     """
     cy, sy, cx, cyr, q, ox, oy, rel_cos, rel_sin = terms
     beam_cos, beam_sin, range_min, range_max, antipodal = beams
