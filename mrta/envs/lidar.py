@@ -167,16 +167,17 @@ def beam_kernel(
     wx = cy * beam_cos - sy * beam_sin  # beam directions in the world frame
     wy = sy * beam_cos + cy * beam_sin
     side = arena_size.view(-1, 1, 1)
-    far_x, near_x = (side - px) / _safe(wx), -px / _safe(wx)  # to the walls x = L and x = 0 along +-d
-    far_y, near_y = (side - py) / _safe(wy), -py / _safe(wy)
+    safe_x, safe_y = _safe(wx), _safe(wy)
     active = robot_active.unsqueeze(-1)
-    walls = torch.minimum(torch.where(wx > 0, far_x, near_x).abs(), torch.where(wy > 0, far_y, near_y).abs())
-    fwd = torch.where(active, torch.minimum(fwd, walls).clamp(range_min, range_max), 0.0)
+
+    def finish(ranges: Tensor, far_x: Tensor, far_y: Tensor) -> Tensor:
+        """``ranges`` bounded by the walls (``far_*``: towards ``x = L``, ``y = L``), clipped."""
+        walls = torch.minimum((torch.where(far_x, side - px, -px) / safe_x).abs(), (torch.where(far_y, side - py, -py) / safe_y).abs())
+        return torch.where(active, torch.minimum(ranges, walls).clamp(range_min, range_max), 0.0)
+
     if not antipodal:
-        return fwd
-    walls = torch.minimum(torch.where(wx < 0, far_x, near_x).abs(), torch.where(wy < 0, far_y, near_y).abs())
-    rev = torch.where(active, torch.minimum(rev, walls).clamp(range_min, range_max), 0.0)
-    return torch.cat((fwd, rev), -1)
+        return finish(fwd, wx > 0, wy > 0)
+    return torch.cat((finish(fwd, wx > 0, wy > 0), finish(rev, wx < 0, wy < 0)), -1)
 
 
 class Circles(NamedTuple):
